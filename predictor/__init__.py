@@ -1,0 +1,1 @@
+"""The risk-aware trajectory predictor. Reads recorded Parquet tables; knows nothing of SUMO."""

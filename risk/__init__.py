@@ -1,0 +1,1 @@
+"""Driver-centred risk quantification (the paper's Section IV). Pure numerics."""

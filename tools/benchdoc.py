@@ -1,0 +1,51 @@
+"""Write one benchmark's figures into its own section of docs/benchmarks.md.
+
+Each benchmark owns a section delimited by `<!-- bench:NAME -->` and `<!-- /bench:NAME -->`;
+rerunning a benchmark replaces only its section, so benchmarks can run in any order.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import platform
+import re
+from pathlib import Path
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
+HEADER = (
+    "# Benchmarks\n\n"
+    "Every figure below is written by the script named in its section; rerun it to refresh.\n"
+)
+
+
+def machine() -> str:
+    """One line describing this machine (CPU count, platform, Python)."""
+    return (
+        f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.system()} "
+        f"{platform.release()}, Python {platform.python_version()}"
+    )
+
+
+def write_section(name: str, title: str, command: str, body: str) -> None:
+    """Replace (or append) the section `name` of docs/benchmarks.md.
+
+    Args:
+        name: stable key of the section, e.g. `risk`.
+        title: heading shown in the document.
+        command: the exact command that regenerates the section.
+        body: markdown with the figures.
+    """
+    today = dt.date.today().isoformat()
+    section = (
+        f"<!-- bench:{name} -->\n## {title}\n\n"
+        f"Command: `{command}`  \nMachine: {machine()}  \nDate: {today}\n\n"
+        f"{body.strip()}\n<!-- /bench:{name} -->\n"
+    )
+    text = DOC.read_text() if DOC.exists() else HEADER
+    pattern = re.compile(
+        rf"<!-- bench:{re.escape(name)} -->.*?<!-- /bench:{re.escape(name)} -->\n", re.S
+    )
+    text = pattern.sub(lambda _: section, text) if pattern.search(text) else text + "\n" + section
+    DOC.parent.mkdir(parents=True, exist_ok=True)
+    DOC.write_text(text)
