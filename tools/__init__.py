@@ -1,0 +1,1 @@
+"""Benchmarks and build scripts; run them as `python -m tools.NAME`."""
