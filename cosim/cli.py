@@ -1,0 +1,125 @@
+"""The `cosim` command line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, NoReturn
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from cosim import nets as netlib
+from cosim.run import OutputError, RunConfig, prepare_output, run
+
+app = typer.Typer(
+    help="Safety-critical trajectory data from SUMO, and a risk-aware predictor in the loop.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+err_console = Console(stderr=True)
+console = Console()
+
+
+def fail(message: str, code: int = 1) -> NoReturn:
+    """Print a one-line error to stderr and exit with `code` (2 = usage error)."""
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+@app.command("nets")
+def nets_command() -> None:
+    """List the bundled networks with their descriptions."""
+    for name in netlib.bundled_names():
+        console.print(f"[bold]{name:<20}[/] {netlib.bundled(name).description}", highlight=False)
+
+
+def _resolve_net(net: str, routes: Path | None) -> netlib.NetSpec:
+    try:
+        spec = netlib.resolve(net)
+        if routes is not None:
+            spec = netlib.with_routes(spec, routes)
+    except netlib.NetError as err:
+        # An unknown bundled name is a usage error (2); a broken file is a data error (1).
+        fail(str(err), code=1 if ("/" in net or net.endswith(".xml")) else 2)
+    return spec
+
+
+@app.command("run")
+def run_command(
+    net: Annotated[
+        str, typer.Option(help="Bundled network name (see `cosim nets`) or a .net.xml path.")
+    ],
+    duration: Annotated[float, typer.Option(help="Simulated seconds.", min=0.05)] = 600.0,
+    seed: Annotated[int, typer.Option(help="SUMO seed: the same seed gives the same run.")] = 0,
+    scale: Annotated[
+        float, typer.Option(help="Background traffic density multiplier.", min=0.0)
+    ] = 1.0,
+    out: Annotated[
+        Path | None, typer.Option(help="Output folder [default: runs/NET-seedN].")
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option(help="Replace the run files in a non-empty --out.")
+    ] = False,
+    routes: Annotated[
+        Path | None, typer.Option(help="Your own route file (default: bundled or generated).")
+    ] = None,
+    backend: Annotated[str, typer.Option(help="libsumo (in-process) or traci.")] = "libsumo",
+    gui: Annotated[bool, typer.Option(help="Watch in sumo-gui (uses TraCI).")] = False,
+) -> None:
+    """Simulate a network at 20 Hz and record every vehicle (trajectories, lanes, run.json)."""
+    if backend not in ("libsumo", "traci"):
+        fail(f"unknown backend {backend!r}: use libsumo or traci", code=2)
+    spec = _resolve_net(net, routes)
+    out_dir = out if out is not None else Path("runs") / f"{spec.name}-seed{seed}"
+    try:
+        prepare_output(out_dir, overwrite)
+    except OutputError as err:
+        fail(str(err), code=2)
+    if not spec.route_files:
+        try:
+            spec = netlib.generate_routes(spec, out_dir, duration, seed)
+        except netlib.NetError as err:
+            fail(str(err))
+        console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
+    config = RunConfig(
+        duration=duration,
+        seed=seed,
+        scale=scale,
+        backend="traci" if gui else backend,  # type: ignore[arg-type]
+        gui=gui,
+    )
+    columns = (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:>7.1f}/{task.total:.0f} s simulated"),
+        TextColumn("{task.fields[rtf]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as bar:
+        task = bar.add_task(spec.name, total=duration, rtf="")
+
+        def progress(sim_s: float, wall_s: float) -> None:
+            bar.update(task, completed=sim_s, rtf=f"{sim_s / max(wall_s, 1e-9):.1f}x real time")
+
+        summary = run(spec, config, out_dir, progress=progress)
+        bar.update(task, completed=summary.simulated_time)
+    console.print(
+        f"{'Interrupted: saved' if summary.interrupted else 'Recorded'} "
+        f"{summary.simulated_time:.1f} s of {spec.name} ({summary.vehicles_seen} vehicles, "
+        f"{summary.rows} rows) in {summary.wall_time:.1f} s, "
+        f"{summary.real_time_factor:.1f}x real time -> {out_dir}",
+        highlight=False,
+    )
+    if summary.interrupted:
+        raise typer.Exit(130)
+
+
+def main() -> None:
+    """Entry point for `python -m cosim`."""
+    app(prog_name="cosim")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,70 @@
+"""Continuous 20 Hz recording of every vehicle to `trajectories.parquet`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from cosim.schema import TRAJECTORIES, AtomicParquetWriter
+from cosim.simulation import Frame
+
+_FLOAT_COLUMNS = ("x", "y", "heading", "speed", "accel", "yaw_rate", "length", "width")
+
+
+class TrajectoryRecorder:
+    """Buffer frames and append them to Parquet as one row group per `flush_every` steps.
+
+    Buffering keeps the per-step cost to a few list appends; a row group of a minute of
+    simulated time keeps memory bounded on long runs.
+    """
+
+    def __init__(self, path: Path, flush_every: int = 1200) -> None:
+        self._writer = AtomicParquetWriter(path, TRAJECTORIES)
+        self.flush_every = flush_every
+        self._frames: list[Frame] = []
+
+    @property
+    def rows(self) -> int:
+        """Rows written so far (flushed ones only)."""
+        return self._writer.rows
+
+    def add(self, frame: Frame) -> None:
+        """Record one frame (all vehicles of one step)."""
+        self._frames.append(frame)
+        if len(self._frames) >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered frames as one row group."""
+        frames, self._frames = self._frames, []
+        if not frames:
+            return
+        counts = np.fromiter((len(f) for f in frames), np.int64, len(frames))
+        columns: dict[str, object] = {
+            "step": np.repeat([f.step for f in frames], counts),
+            "time": np.repeat([f.time for f in frames], counts),
+            "vehicle_id": [v for f in frames for v in f.vehicle_id],
+            "lane_id": [lane or None for f in frames for lane in f.lane_id],
+            "vclass": [c for f in frames for c in f.vclass],
+        }
+        for name in _FLOAT_COLUMNS:
+            columns[name] = np.concatenate([getattr(f, name) for f in frames])
+        self._writer.write(columns)
+
+    def close(self) -> None:
+        """Flush and publish the file (valid Parquet of everything recorded)."""
+        self.flush()
+        self._writer.close()
+
+    def __enter__(self) -> TrajectoryRecorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

@@ -1,0 +1,180 @@
+"""The recorded tables, defined once (`shared/spec/data.md`); every writer and reader imports this.
+
+Units are SI. Frames: world = SUMO network coordinates (m); heading in radians, 0 = +x,
+counter-clockwise; positions are footprint centres (SUMO's front bumper is converted once, in
+`cosim.simulation`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+SCHEMA_VERSION = 1
+
+VEHICLE_FIELDS: list[pa.Field] = [
+    pa.field("vehicle_id", pa.string(), nullable=False),
+    pa.field("x", pa.float64(), nullable=False),  # footprint centre (m)
+    pa.field("y", pa.float64(), nullable=False),
+    pa.field("heading", pa.float64(), nullable=False),  # rad, 0 = +x, counter-clockwise
+    pa.field("speed", pa.float64(), nullable=False),  # m/s
+    pa.field("accel", pa.float64(), nullable=False),  # m/s^2, longitudinal
+    pa.field("yaw_rate", pa.float64(), nullable=False),  # rad/s, backward difference
+    pa.field("length", pa.float64(), nullable=False),  # m
+    pa.field("width", pa.float64(), nullable=False),  # m
+    pa.field("lane_id", pa.string(), nullable=True),  # null off-road
+    pa.field("vclass", pa.string(), nullable=False),  # SUMO vehicle class
+]
+"""Per-vehicle state columns shared by `trajectories.parquet` and `tracks.parquet`."""
+
+TRAJECTORIES = pa.schema(
+    [
+        pa.field("step", pa.int64(), nullable=False),
+        pa.field("time", pa.float64(), nullable=False),  # simulation time (s)
+        *VEHICLE_FIELDS,
+    ],
+    metadata={"table": "trajectories", "schema_version": str(SCHEMA_VERSION)},
+)
+"""Continuous 20 Hz recording of every vehicle: one row per (step, vehicle)."""
+
+TRACKS = pa.schema(
+    [
+        pa.field("event_id", pa.int64(), nullable=False),
+        pa.field("frame", pa.int32(), nullable=False),  # 0..199, onset at 100
+        pa.field("t", pa.float64(), nullable=False),  # s relative to onset
+        pa.field("role", pa.string(), nullable=False),  # target | hazard | background
+        *VEHICLE_FIELDS,
+    ],
+    metadata={"table": "tracks", "schema_version": str(SCHEMA_VERSION)},
+)
+"""Event windows: one row per (event, vehicle, frame)."""
+
+EVENTS = pa.schema(
+    [
+        pa.field("event_id", pa.int64(), nullable=False),
+        pa.field("net", pa.string(), nullable=False),
+        pa.field("seed", pa.int64(), nullable=False),
+        pa.field("target_id", pa.string(), nullable=False),
+        pa.field("hazard_id", pa.string(), nullable=False),
+        pa.field("conflict_type", pa.string(), nullable=False),  # rear_end | cut_in | merge
+        pa.field("onset_time", pa.float64(), nullable=False),
+        pa.field("collision", pa.bool_(), nullable=False),
+        pa.field("collision_time", pa.float64(), nullable=True),
+        pa.field("collision_partner", pa.string(), nullable=True),
+        pa.field("collision_rel_speed", pa.float64(), nullable=True),
+        pa.field("maneuver", pa.string(), nullable=False),
+        pa.field("driver_profile", pa.string(), nullable=False),
+        pa.field("reaction_time", pa.float64(), nullable=True),
+    ],
+    metadata={"table": "events", "schema_version": str(SCHEMA_VERSION)},
+)
+"""One row per hazard event."""
+
+POINT = pa.struct([pa.field("x", pa.float64()), pa.field("y", pa.float64())])
+
+LANES = pa.schema(
+    [
+        pa.field("net", pa.string(), nullable=False),
+        pa.field("lane_id", pa.string(), nullable=False),
+        pa.field("edge_id", pa.string(), nullable=False),
+        pa.field("lane_index", pa.int32(), nullable=False),
+        pa.field("internal", pa.bool_(), nullable=False),  # junction-internal lane
+        pa.field("width", pa.float64(), nullable=False),  # m
+        pa.field("speed_limit", pa.float64(), nullable=False),  # m/s
+        pa.field("allows_passenger", pa.bool_(), nullable=False),
+        pa.field("centerline", pa.list_(POINT), nullable=False),  # (x, y) points, m
+    ],
+    metadata={"table": "lanes", "schema_version": str(SCHEMA_VERSION)},
+)
+"""The map: one row per lane, internal junction lanes included."""
+
+TABLES: Mapping[str, pa.Schema] = {
+    "trajectories": TRAJECTORIES,
+    "tracks": TRACKS,
+    "events": EVENTS,
+    "lanes": LANES,
+}
+
+
+def _tmp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+class AtomicParquetWriter:
+    """Write a Parquet table in row groups to a temporary file, renamed into place on close.
+
+    Readers never see a half-written file: the final name appears only once the footer is
+    written. Closing after an exception or Ctrl-C still publishes what was written so far
+    (a valid file); only a hard kill leaves the hidden temporary file behind.
+    """
+
+    def __init__(self, path: Path, schema: pa.Schema) -> None:
+        self.path = Path(path)
+        self.schema = schema
+        self._tmp = _tmp_path(self.path)
+        self._writer = pq.ParquetWriter(self._tmp, schema, compression="zstd")
+        self.rows = 0
+
+    def write(self, columns: Mapping[str, Any]) -> None:
+        """Append one row group given as column name -> array-like (all schema columns)."""
+        batch = pa.RecordBatch.from_pydict(dict(columns), schema=self.schema)
+        if batch.num_rows:
+            self._writer.write_batch(batch)
+            self.rows += batch.num_rows
+
+    def close(self) -> None:
+        """Write the footer and rename the file into place (idempotent)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None  # type: ignore[assignment]
+            os.replace(self._tmp, self.path)
+
+    def __enter__(self) -> AtomicParquetWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def write_table(path: Path, table: pa.Table) -> None:
+    """Write a whole table atomically (temporary file, then rename)."""
+    path = Path(path)
+    tmp = _tmp_path(path)
+    pq.write_table(table, tmp, compression="zstd")
+    os.replace(tmp, path)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write a text file atomically (temporary file, then rename)."""
+    path = Path(path)
+    tmp = _tmp_path(path)
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def read_table(path: Path, name: str) -> pa.Table:
+    """Read a recorded table and check it carries the columns of schema `name`.
+
+    Raises:
+        ValueError: the file is not Parquet or lacks columns, with the file and the problem.
+    """
+    expected = TABLES[name]
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowInvalid) as err:
+        raise ValueError(f"{path}: not a readable Parquet table ({err})") from err
+    missing = [f.name for f in expected if f.name not in table.column_names]
+    if missing:
+        raise ValueError(f"{path}: not a {name} table, missing columns {', '.join(missing)}")
+    return table

@@ -1,0 +1,268 @@
+"""The 20 Hz stepping loop over SUMO, with one code path for libsumo and TraCI.
+
+libsumo runs in-process (fast) by default; TraCI drives `sumo` or `sumo-gui` over a socket.
+
+Vehicle states come from subscriptions (one call per step for all vehicles) and are converted
+once, here, to the project's frame: footprint centre instead of SUMO's front bumper, heading in
+radians (0 = +x, counter-clockwise) instead of navigational degrees.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+import numpy as np
+import traci.constants as tc
+
+from cosim.nets import NetSpec
+from cosim.sumo_options import STEP_LENGTH, sumo_args
+
+Backend = Literal["libsumo", "traci"]
+
+_VEHICLE_VARS = (
+    tc.VAR_POSITION,
+    tc.VAR_ANGLE,
+    tc.VAR_SPEED,
+    tc.VAR_ACCELERATION,
+    tc.VAR_LANE_ID,
+)
+_SIM_VARS = (
+    tc.VAR_TIME,
+    tc.VAR_DEPARTED_VEHICLES_IDS,
+    tc.VAR_ARRIVED_VEHICLES_IDS,
+    tc.VAR_COLLIDING_VEHICLES_NUMBER,
+    tc.VAR_TELEPORT_STARTING_VEHICLES_NUMBER,
+)
+
+
+def sumo_binary(name: str) -> str:
+    """Path of a SUMO binary (`sumo`, `sumo-gui`, `netconvert`) from the eclipse-sumo wheel."""
+    import sumo  # the eclipse-sumo wheel; imported lazily, it sets SUMO_HOME
+
+    path = Path(sumo.SUMO_HOME) / "bin" / name
+    if path.exists():
+        return str(path)
+    found = shutil.which(name)
+    if found is None:
+        raise FileNotFoundError(f"SUMO binary {name!r} not found (is eclipse-sumo installed?)")
+    return found
+
+
+def navigational_to_heading(angle_deg: np.ndarray) -> np.ndarray:
+    """SUMO angle (degrees, 0 = north, clockwise) to heading (rad, 0 = +x, CCW) in (-pi, pi]."""
+    h = np.radians(90.0 - np.asarray(angle_deg, dtype=np.float64))
+    return np.pi - np.mod(np.pi - h, 2.0 * np.pi)
+
+
+def front_to_centre(
+    x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Front-bumper position (m) to footprint centre (m), given heading (rad) and length (m)."""
+    half = 0.5 * length
+    return x - half * np.cos(heading), y - half * np.sin(heading)
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Wrap angles (rad) to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Every vehicle on the network after one step; arrays of shape (N,), SI units.
+
+    Attributes:
+        step: index of the executed step, 0 for the first (so time = step * 0.05 s).
+        time: simulation time (s) of the state, as SUMO's own outputs label it (step 1 is 0.0).
+        vehicle_id: SUMO ids, in SUMO's order.
+        x, y: footprint centre (m); heading (rad, 0 = +x, CCW); speed (m/s);
+        accel: longitudinal acceleration (m/s^2) as SUMO reports it;
+        yaw_rate: backward difference of heading over one step (rad/s), 0 at a vehicle's
+            first frame; length, width (m); lane_id ("" off-road); vclass (SUMO vehicle class).
+    """
+
+    step: int
+    time: float
+    vehicle_id: list[str]
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    accel: np.ndarray
+    yaw_rate: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    lane_id: list[str]
+    vclass: list[str]
+
+    def __len__(self) -> int:
+        return len(self.vehicle_id)
+
+
+@dataclass(frozen=True)
+class Collision:
+    """One collision SUMO reported during the last step (ids and speeds as SUMO gives them)."""
+
+    collider: str
+    victim: str
+    collider_speed: float
+    victim_speed: float
+    kind: str
+    lane: str
+
+
+def load_api(backend: Backend) -> Any:
+    """Return the `libsumo` or `traci` module; both expose the same TraCI API."""
+    if backend == "libsumo":
+        import libsumo
+
+        return libsumo
+    if backend == "traci":
+        import traci
+
+        return traci
+    raise ValueError(f"unknown backend {backend!r}: use 'libsumo' or 'traci'")
+
+
+class Simulation:
+    """One SUMO simulation stepped at 20 Hz (context manager; closes SUMO on exit).
+
+    Args:
+        net: the network and its background traffic.
+        seed: SUMO's seed: the same net, options and seed give the same trajectories.
+        scale: background demand multiplier (SUMO's `--scale`).
+        backend: `libsumo` (in-process, fast, one simulation per process) or `traci` (socket).
+        gui: run `sumo-gui` (TraCI backend only).
+        extra_args: further SUMO options.
+    """
+
+    def __init__(
+        self,
+        net: NetSpec,
+        seed: int,
+        scale: float = 1.0,
+        backend: Backend = "libsumo",
+        gui: bool = False,
+        extra_args: Sequence[str] = (),
+    ) -> None:
+        if gui and backend != "traci":
+            raise ValueError("--gui needs the traci backend (libsumo has no GUI)")
+        self.net = net
+        self.seed = seed
+        self.backend: Backend = backend
+        self.api: Any = load_api(backend)
+        binary = sumo_binary("sumo-gui" if gui else "sumo")
+        self.command = [binary, *sumo_args(net.net_file, net.route_files, seed, scale, extra_args)]
+        if gui:
+            self.command += ["--start", "--quit-on-end"]
+        self.dt = STEP_LENGTH
+        self.step_index = 0
+        self.collisions: list[Collision] = []
+        self.teleports = 0
+        self._static: dict[str, tuple[float, float, str]] = {}
+        self._prev_heading: dict[str, float] = {}
+        self._open = False
+        self._time = 0.0
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start SUMO and subscribe to the simulation-wide variables."""
+        self.api.start(self.command)
+        self._open = True
+        self.api.simulation.subscribe(_SIM_VARS)
+
+    def close(self) -> None:
+        """Close SUMO (idempotent)."""
+        if self._open:
+            self._open = False
+            self.api.close()
+
+    def __enter__(self) -> Simulation:
+        self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    @property
+    def time(self) -> float:
+        """Current simulation time (s)."""
+        return self._time
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self) -> Frame:
+        """Advance one step (0.05 s) and return every vehicle's state after it."""
+        api = self.api
+        api.simulationStep()
+        self.step_index += 1
+        sim = api.simulation.getSubscriptionResults()
+        for vid in sim[tc.VAR_DEPARTED_VEHICLES_IDS]:
+            api.vehicle.subscribe(vid, _VEHICLE_VARS)
+            self._static[vid] = (
+                float(api.vehicle.getLength(vid)),
+                float(api.vehicle.getWidth(vid)),
+                str(api.vehicle.getVehicleClass(vid)),
+            )
+        arrived = sim[tc.VAR_ARRIVED_VEHICLES_IDS]
+        for vid in arrived:
+            self._static.pop(vid, None)
+            self._prev_heading.pop(vid, None)
+        # SUMO's clock already points at the next step; its outputs (FCD, collisions) label the
+        # state we read with the step just executed.
+        self._time = float(sim[tc.VAR_TIME]) - self.dt
+        self.teleports += int(sim[tc.VAR_TELEPORT_STARTING_VEHICLES_NUMBER])
+        self.collisions = (
+            [
+                Collision(c.collider, c.victim, c.colliderSpeed, c.victimSpeed, c.type, c.lane)
+                for c in api.simulation.getCollisions()
+            ]
+            if sim[tc.VAR_COLLIDING_VEHICLES_NUMBER]
+            else []
+        )
+        results = api.vehicle.getAllSubscriptionResults()
+        for vid in arrived:  # libsumo may still hold the last values of a vehicle that left
+            results.pop(vid, None)
+        return self._frame(results)
+
+    def _frame(self, results: dict[str, dict[int, Any]]) -> Frame:
+        ids = list(results)
+        values = list(results.values())
+        n = len(ids)
+        pos = np.array([v[tc.VAR_POSITION] for v in values], dtype=np.float64).reshape(n, 2)
+        angle = np.fromiter((v[tc.VAR_ANGLE] for v in values), np.float64, n)
+        speed = np.fromiter((v[tc.VAR_SPEED] for v in values), np.float64, n)
+        accel = np.fromiter((v[tc.VAR_ACCELERATION] for v in values), np.float64, n)
+        static = [self._static[vid] for vid in ids]
+        length = np.fromiter((s[0] for s in static), np.float64, n)
+        width = np.fromiter((s[1] for s in static), np.float64, n)
+        heading = navigational_to_heading(angle)
+        x, y = front_to_centre(pos[:, 0], pos[:, 1], heading, length)
+        prev = np.fromiter((self._prev_heading.get(vid, math.nan) for vid in ids), np.float64, n)
+        yaw_rate = np.nan_to_num(wrap_angle(heading - prev) / self.dt, nan=0.0)
+        self._prev_heading.update(zip(ids, heading.tolist(), strict=True))
+        return Frame(
+            step=self.step_index - 1,
+            time=self._time,
+            vehicle_id=ids,
+            x=x,
+            y=y,
+            heading=heading,
+            speed=speed,
+            accel=accel,
+            yaw_rate=yaw_rate,
+            length=length,
+            width=width,
+            lane_id=[v[tc.VAR_LANE_ID] for v in values],
+            vclass=[s[2] for s in static],
+        )
