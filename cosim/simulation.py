@@ -166,7 +166,12 @@ class Simulation:
         self.collisions: list[Collision] = []
         self.teleports = 0
         self._static: dict[str, tuple[float, float, str]] = {}
-        self._prev_heading: dict[str, float] = {}
+        # Per-vehicle caches aligned with `_ids`, the vehicles of the last frame.
+        self._ids: list[str] = []
+        self._heading = np.zeros(0)
+        self._length = np.zeros(0)
+        self._width = np.zeros(0)
+        self._vclass: list[str] = []
         self._open = False
         self._time = 0.0
 
@@ -217,7 +222,6 @@ class Simulation:
         arrived = sim[tc.VAR_ARRIVED_VEHICLES_IDS]
         for vid in arrived:
             self._static.pop(vid, None)
-            self._prev_heading.pop(vid, None)
         # SUMO's clock already points at the next step; its outputs (FCD, collisions) label the
         # state we read with the step just executed.
         self._time = float(sim[tc.VAR_TIME]) - self.dt
@@ -243,14 +247,20 @@ class Simulation:
         angle = np.fromiter((v[tc.VAR_ANGLE] for v in values), np.float64, n)
         speed = np.fromiter((v[tc.VAR_SPEED] for v in values), np.float64, n)
         accel = np.fromiter((v[tc.VAR_ACCELERATION] for v in values), np.float64, n)
-        static = [self._static[vid] for vid in ids]
-        length = np.fromiter((s[0] for s in static), np.float64, n)
-        width = np.fromiter((s[1] for s in static), np.float64, n)
+        if ids != self._ids:
+            # The set of vehicles changed (departures, arrivals): realign the per-vehicle
+            # caches. Most steps keep the same ids in the same order and skip this.
+            last = dict(zip(self._ids, self._heading.tolist(), strict=True))
+            static = [self._static[vid] for vid in ids]
+            self._length = np.fromiter((s[0] for s in static), np.float64, n)
+            self._width = np.fromiter((s[1] for s in static), np.float64, n)
+            self._vclass = [s[2] for s in static]
+            self._heading = np.fromiter((last.get(vid, math.nan) for vid in ids), np.float64, n)
+            self._ids = ids
         heading = navigational_to_heading(angle)
-        x, y = front_to_centre(pos[:, 0], pos[:, 1], heading, length)
-        prev = np.fromiter((self._prev_heading.get(vid, math.nan) for vid in ids), np.float64, n)
-        yaw_rate = np.nan_to_num(wrap_angle(heading - prev) / self.dt, nan=0.0)
-        self._prev_heading.update(zip(ids, heading.tolist(), strict=True))
+        x, y = front_to_centre(pos[:, 0], pos[:, 1], heading, self._length)
+        yaw_rate = np.nan_to_num(wrap_angle(heading - self._heading) / self.dt, nan=0.0)
+        self._heading = heading
         return Frame(
             step=self.step_index - 1,
             time=self._time,
@@ -261,8 +271,8 @@ class Simulation:
             speed=speed,
             accel=accel,
             yaw_rate=yaw_rate,
-            length=length,
-            width=width,
+            length=self._length,
+            width=self._width,
             lane_id=[v[tc.VAR_LANE_ID] for v in values],
-            vclass=[s[2] for s in static],
+            vclass=self._vclass,
         )
