@@ -51,7 +51,9 @@ class TrajectoryRecorder:
         }
         for name in _FLOAT_COLUMNS:
             columns[name] = np.concatenate([getattr(f, name) for f in frames])
-        self._writer.write(columns)
+        # Rows ordered by (step, vehicle id): libsumo and TraCI report vehicles in different
+        # orders, and the file must not depend on the backend.
+        self._writer.write(columns, sort_by=("step", "vehicle_id"))
 
     def close(self) -> None:
         """Flush and publish the file (valid Parquet of everything recorded)."""

@@ -8,7 +8,7 @@ counter-clockwise; positions are footprint centres (SUMO's front bumper is conve
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -121,12 +121,18 @@ class AtomicParquetWriter:
         self._writer = pq.ParquetWriter(self._tmp, schema, compression="zstd")
         self.rows = 0
 
-    def write(self, columns: Mapping[str, Any]) -> None:
-        """Append one row group given as column name -> array-like (all schema columns)."""
-        batch = pa.RecordBatch.from_pydict(dict(columns), schema=self.schema)
-        if batch.num_rows:
-            self._writer.write_batch(batch)
-            self.rows += batch.num_rows
+    def write(self, columns: Mapping[str, Any], sort_by: Sequence[str] = ()) -> None:
+        """Append one row group given as column name -> array-like (all schema columns).
+
+        `sort_by` orders the rows (ascending) before writing, so the file does not depend on
+        the order in which a backend happened to report them.
+        """
+        table = pa.Table.from_pydict(dict(columns), schema=self.schema)
+        if sort_by:
+            table = table.sort_by([(name, "ascending") for name in sort_by])
+        if table.num_rows:
+            self._writer.write_table(table)
+            self.rows += table.num_rows
 
     def close(self) -> None:
         """Write the footer and rename the file into place (idempotent)."""

@@ -1,0 +1,208 @@
+"""Synthetic drivers: who reacts how to a hazard, and the vehicle model that executes it.
+
+When a hazard starts, the target's driver reacts after its reaction time with one of the
+paper's four manoeuvres (Table II). The manoeuvre is executed by a continuous kinematic bicycle
+model whose state is pushed to SUMO every step (`moveToXY`), so braking and steering are smooth
+and bounded: friction-limited acceleration, lateral acceleration and steering rate. Whether the
+target collides follows from this physics and the hazard's, never from a coin toss.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cosim.roads import Path2D
+
+G = 9.81
+"""Gravity (m/s^2)."""
+
+MANEUVERS = ("braking_only", "steering_only", "braking_then_steering", "steering_then_braking")
+"""The paper's manoeuvre types (Table II), in the order of `DriverProfile.maneuver_mix`."""
+
+
+@dataclass(frozen=True)
+class DriverProfile:
+    """How one kind of driver reacts to a hazard.
+
+    Attributes:
+        name: profile name, recorded with each event.
+        reaction_median: median reaction time (s); reaction times are log-normal.
+        reaction_log_sd: standard deviation of log reaction time.
+        brake_decel: mean peak braking deceleration the driver asks for (m/s^2).
+        brake_sd: its standard deviation per event (m/s^2).
+        brake_jerk: how fast braking builds up (m/s^3).
+        lat_accel: lateral acceleration the driver accepts when swerving (m/s^2).
+        steer_rate: maximum steering-angle rate (rad/s).
+        switch_delay: seconds between the first and the second action of a combined manoeuvre.
+        maneuver_mix: probabilities of `MANEUVERS`, summing to 1.
+    """
+
+    name: str
+    reaction_median: float
+    reaction_log_sd: float
+    brake_decel: float
+    brake_sd: float
+    brake_jerk: float
+    lat_accel: float
+    steer_rate: float
+    switch_delay: float
+    maneuver_mix: tuple[float, float, float, float]
+
+    def __post_init__(self) -> None:
+        if abs(sum(self.maneuver_mix) - 1.0) > 1e-9 or min(self.maneuver_mix) < 0:
+            raise ValueError(f"profile {self.name}: maneuver_mix must be probabilities")
+
+
+PROFILES: tuple[DriverProfile, ...] = (
+    # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
+    DriverProfile("attentive", 0.70, 0.20, 8.0, 0.8, 40.0, 4.0, 0.6, 0.5, (0.45, 0.15, 0.35, 0.05)),
+    DriverProfile("average", 0.95, 0.25, 6.5, 1.0, 25.0, 3.5, 0.5, 0.6, (0.40, 0.20, 0.35, 0.05)),
+    DriverProfile("cautious", 1.00, 0.25, 5.5, 0.8, 20.0, 2.5, 0.4, 0.8, (0.60, 0.05, 0.30, 0.05)),
+    DriverProfile("swerver", 0.80, 0.25, 5.0, 1.0, 25.0, 5.0, 0.8, 0.4, (0.15, 0.50, 0.25, 0.10)),
+    DriverProfile("late", 1.60, 0.25, 7.0, 1.0, 30.0, 4.0, 0.6, 0.5, (0.40, 0.20, 0.35, 0.05)),
+    DriverProfile(
+        "distracted", 2.10, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.7, (0.45, 0.20, 0.30, 0.05)
+    ),
+    DriverProfile(
+        "weak_braker", 1.00, 0.25, 3.5, 0.8, 12.0, 3.0, 0.5, 0.7, (0.50, 0.15, 0.30, 0.05)
+    ),
+    DriverProfile(
+        "professional", 0.60, 0.15, 8.5, 0.5, 45.0, 5.0, 0.8, 0.3, (0.35, 0.20, 0.40, 0.05)
+    ),
+    DriverProfile("elderly", 1.40, 0.30, 5.0, 1.0, 15.0, 2.0, 0.3, 1.0, (0.55, 0.10, 0.30, 0.05)),
+    DriverProfile(
+        "aggressive", 0.85, 0.25, 7.5, 1.0, 35.0, 6.0, 1.0, 0.3, (0.25, 0.35, 0.30, 0.10)
+    ),
+    DriverProfile("novice", 1.25, 0.35, 5.5, 1.5, 18.0, 3.0, 0.5, 0.9, (0.45, 0.20, 0.30, 0.05)),
+    DriverProfile("sleepy", 2.60, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.8, (0.40, 0.25, 0.30, 0.05)),
+)
+"""The synthetic driver population; each target draws one per event (seeded)."""
+
+PROFILE_BY_NAME = {p.name: p for p in PROFILES}
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """Physical bounds of the bicycle model (SI)."""
+
+    mu: float = 0.9  # tyre-road friction coefficient
+    max_accel: float = 2.5  # m/s^2, engine limit
+    max_steer: float = 0.5  # rad
+
+
+@dataclass
+class ReactionPlan:
+    """One driver's response to one hazard, drawn when the hazard starts.
+
+    Attributes:
+        maneuver: one of `MANEUVERS` (what the driver intends; the label comes from motion).
+        reaction_time: seconds from onset to the first action.
+        brake_decel: braking deceleration asked for (m/s^2).
+        brake_start, steer_start: seconds after onset each action starts (inf = never).
+        steer_side: +1 swerve left, -1 right, 0 none.
+    """
+
+    maneuver: str
+    reaction_time: float
+    brake_decel: float
+    brake_start: float
+    steer_start: float
+    steer_side: int
+
+
+def draw_plan(profile: DriverProfile, rng: np.random.Generator, steer_side: int) -> ReactionPlan:
+    """Draw a reaction to a hazard; `steer_side` is where there is room (0: nowhere)."""
+    mix = np.asarray(profile.maneuver_mix)
+    if steer_side == 0:  # no room to swerve: the driver can only brake
+        mix = np.array([1.0, 0.0, 0.0, 0.0])
+    maneuver = MANEUVERS[int(rng.choice(4, p=mix / mix.sum()))]
+    reaction = float(profile.reaction_median * math.exp(rng.normal(0.0, profile.reaction_log_sd)))
+    decel = float(np.clip(rng.normal(profile.brake_decel, profile.brake_sd), 1.5, 10.0))
+    second = reaction + profile.switch_delay * float(rng.uniform(0.6, 1.4))
+    brake_start, steer_start = {
+        "braking_only": (reaction, math.inf),
+        "steering_only": (math.inf, reaction),
+        "braking_then_steering": (reaction, second),
+        "steering_then_braking": (second, reaction),
+    }[maneuver]
+    return ReactionPlan(maneuver, reaction, decel, brake_start, steer_start, steer_side)
+
+
+@dataclass
+class BicycleState:
+    """Kinematic bicycle state: centre (m), heading (rad), speed (m/s), steering (rad)."""
+
+    x: float
+    y: float
+    heading: float
+    speed: float
+    steer: float = 0.0
+    accel: float = 0.0
+    yaw_rate: float = 0.0
+
+
+@dataclass
+class EvasiveDriver:
+    """Executes a `ReactionPlan` with a kinematic bicycle model, one 0.05 s step at a time.
+
+    Until an action starts the vehicle keeps its speed and follows `path` (its lane at the
+    hazard onset); braking ramps up with the profile's jerk to the planned deceleration, capped
+    by friction; steering tracks `path` shifted by one lane width to `steer_side` with pure
+    pursuit, its curvature capped by the accepted lateral acceleration and the remaining
+    friction, the steering angle by its rate limit.
+    """
+
+    profile: DriverProfile
+    plan: ReactionPlan
+    state: BicycleState
+    path: Path2D
+    lane_width: float
+    wheelbase: float
+    onset_in: float  # seconds from now to the hazard onset (negative once past)
+    limits: VehicleLimits = field(default_factory=VehicleLimits)
+    stopped: bool = False
+
+    def step(self, dt: float) -> BicycleState:
+        """Advance the model by `dt` seconds and return its new state."""
+        s = self.state
+        t = -self.onset_in  # seconds since onset
+        self.onset_in -= dt
+        if self.stopped:
+            s.speed, s.accel, s.yaw_rate = 0.0, 0.0, 0.0
+            return s
+        friction = self.limits.mu * G
+        # Longitudinal: keep speed, then brake with a jerk-limited ramp.
+        want = -self.plan.brake_decel if t >= self.plan.brake_start else 0.0
+        step_a = self.profile.brake_jerk * dt
+        accel = float(np.clip(want, s.accel - step_a, s.accel + step_a))
+        accel = max(accel, -friction)
+        # Lateral: pure pursuit on the lane path, shifted once steering starts.
+        offset = self.plan.steer_side * self.lane_width if t >= self.plan.steer_start else 0.0
+        s_now, _, _ = self.path.project(s.x, s.y)
+        look = max(6.0, 0.9 * s.speed)
+        gx, gy = self.path.point_at(s_now + look, offset)
+        alpha = math.atan2(gy - s.y, gx - s.x) - s.heading
+        alpha = math.atan2(math.sin(alpha), math.cos(alpha))
+        kappa = 2.0 * math.sin(alpha) / look
+        lat_cap = min(self.profile.lat_accel, math.sqrt(max(friction**2 - accel**2, 0.0)))
+        v = max(s.speed, 0.1)
+        kappa = float(np.clip(kappa, -lat_cap / v**2, lat_cap / v**2))
+        steer_want = float(np.clip(math.atan(kappa * self.wheelbase), -0.5, 0.5))
+        step_d = self.profile.steer_rate * dt
+        s.steer = float(np.clip(steer_want, s.steer - step_d, s.steer + step_d))
+        # Integrate (speed never negative: a braking car stops, it does not reverse).
+        new_speed = max(0.0, s.speed + accel * dt)
+        s.accel = (new_speed - s.speed) / dt
+        mean_v = 0.5 * (s.speed + new_speed)
+        s.yaw_rate = mean_v * math.tan(s.steer) / self.wheelbase
+        mid = s.heading + 0.5 * s.yaw_rate * dt
+        s.x += mean_v * math.cos(mid) * dt
+        s.y += mean_v * math.sin(mid) * dt
+        s.heading = math.atan2(
+            math.sin(s.heading + s.yaw_rate * dt), math.cos(s.heading + s.yaw_rate * dt)
+        )
+        s.speed = new_speed
+        return s

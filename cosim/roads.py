@@ -1,0 +1,141 @@
+"""Lane geometry for the drivers and the labels: lane polylines, the lanes ahead, projection.
+
+Built once per run from the `.net.xml` with sumolib; everything after is numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Lane:
+    """One lane: centreline `shape` (M, 2) in m, its width (m) and SUMO ids."""
+
+    lane_id: str
+    edge_id: str
+    index: int
+    width: float
+    shape: np.ndarray
+    internal: bool
+
+
+class Path2D:
+    """A polyline (M, 2) in m with arc length, for projecting points onto it.
+
+    `project(xy)` gives the arc length s (m), the signed lateral offset d (m, positive left of
+    the direction of travel) and the path heading (rad) at the projection.
+    """
+
+    def __init__(self, points: np.ndarray) -> None:
+        pts = np.asarray(points, dtype=np.float64)
+        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
+        self.points = pts[keep]
+        if len(self.points) < 2:
+            raise ValueError("a path needs at least two distinct points")
+        seg = np.diff(self.points, axis=0)
+        self._seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        self._unit = seg / self._seg_len[:, None]
+        self.s = np.concatenate([[0.0], np.cumsum(self._seg_len)])
+        self.length = float(self.s[-1])
+
+    def project(self, x: float, y: float) -> tuple[float, float, float]:
+        """(s, d, heading) of the point (x, y) on this path (beyond the ends: extrapolated)."""
+        rel = np.array([x, y]) - self.points[:-1]
+        t = np.clip(np.einsum("ij,ij->i", rel, self._unit), 0.0, self._seg_len)
+        foot = self.points[:-1] + t[:, None] * self._unit
+        dist = np.hypot(*(np.array([x, y]) - foot).T)
+        i = int(np.argmin(dist))
+        u = self._unit[i]
+        r = rel[i]
+        along = float(r @ u)
+        d = float(u[0] * r[1] - u[1] * r[0])
+        if i == len(self._unit) - 1 or i == 0:
+            t_i = along  # extrapolate along the end segments
+        else:
+            t_i = float(np.clip(along, 0.0, self._seg_len[i]))
+        return float(self.s[i] + t_i), d, float(np.arctan2(u[1], u[0]))
+
+    def point_at(self, s: float, d: float = 0.0) -> tuple[float, float]:
+        """World point (m) at arc length s, offset d to the left (extrapolated past the ends)."""
+        i = int(np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self._unit) - 1))
+        u = self._unit[i]
+        p = self.points[i] + (s - self.s[i]) * u
+        return float(p[0] - d * u[1]), float(p[1] + d * u[0])
+
+
+class RoadMap:
+    """Lanes of one network and how they connect (read once with sumolib)."""
+
+    def __init__(self, net_file: Path) -> None:
+        import sumolib
+
+        net = sumolib.net.readNet(str(net_file), withInternal=True)
+        self.lanes: dict[str, Lane] = {}
+        self._next: dict[str, list[tuple[str, str, str]]] = {}
+        self._edge_lanes: dict[str, list[str]] = {}
+        for edge in net.getEdges(withInternal=True):
+            ids = []
+            for lane in edge.getLanes():
+                lane_id = lane.getID()
+                ids.append(lane_id)
+                self.lanes[lane_id] = Lane(
+                    lane_id=lane_id,
+                    edge_id=edge.getID(),
+                    index=lane.getIndex(),
+                    width=float(lane.getWidth()),
+                    shape=np.asarray(lane.getShape(), dtype=np.float64),
+                    internal=edge.getFunction() == "internal",
+                )
+                self._next[lane_id] = [
+                    (c.getToLane().getID(), c.getViaLaneID() or "", c.getTo().getID())
+                    for c in lane.getOutgoing()
+                ]
+            self._edge_lanes[edge.getID()] = ids
+        # Internal lanes continue to the lane they lead into.
+        for edge in net.getEdges(withInternal=True):
+            if edge.getFunction() != "internal":
+                continue
+            for lane in edge.getLanes():
+                self._next[lane.getID()] = [
+                    (o.getID(), "", o.getEdge().getID()) for o in lane.getOutgoingLanes()
+                ]
+
+    def neighbour(self, lane_id: str, side: int) -> Lane | None:
+        """The lane left (`side` = +1) or right (-1) of `lane_id` on the same edge, if any."""
+        lane = self.lanes.get(lane_id)
+        if lane is None:
+            return None
+        ids = self._edge_lanes[lane.edge_id]
+        j = lane.index + side
+        return self.lanes[ids[j]] if 0 <= j < len(ids) else None
+
+    def path_ahead(
+        self, lane_id: str, route: list[str] | None = None, ahead: float = 250.0
+    ) -> Path2D:
+        """The centreline from the start of `lane_id` on, at least `ahead` m long if possible.
+
+        Follows `route` edges where given, else the first connection SUMO lists.
+        """
+        points = [self.lanes[lane_id].shape]
+        total = _polyline_length(points[-1])
+        current = lane_id
+        route = route or []
+        while total < ahead:
+            options = self._next.get(current, [])
+            if not options:
+                break
+            pick = next((o for o in options if o[2] in route), options[0])
+            for nxt in (pick[1], pick[0]) if pick[1] else (pick[0],):
+                shape = self.lanes[nxt].shape
+                points.append(shape)
+                total += _polyline_length(shape)
+            current = pick[0]
+        return Path2D(np.concatenate(points))
+
+
+def _polyline_length(p: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())
