@@ -51,7 +51,17 @@ def run_command(
     net: Annotated[
         str, typer.Option(help="Bundled network name (see `cosim nets`) or a .net.xml path.")
     ],
-    duration: Annotated[float, typer.Option(help="Simulated seconds.", min=0.05)] = 600.0,
+    hazards: Annotated[
+        int | None,
+        typer.Option(help="Record this many hazard events (else a free-flow recording).", min=1),
+    ] = None,
+    targets: Annotated[int, typer.Option(help="Target vehicles whose drivers react.", min=1)] = 4,
+    duration: Annotated[
+        float | None,
+        typer.Option(
+            help="Simulated seconds [free flow: 600; with --hazards: an upper limit].", min=0.05
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option(help="SUMO seed: the same seed gives the same run.")] = 0,
     scale: Annotated[
         float, typer.Option(help="Background traffic density multiplier.", min=0.0)
@@ -68,7 +78,12 @@ def run_command(
     backend: Annotated[str, typer.Option(help="libsumo (in-process) or traci.")] = "libsumo",
     gui: Annotated[bool, typer.Option(help="Watch in sumo-gui (uses TraCI).")] = False,
 ) -> None:
-    """Simulate a network at 20 Hz and record every vehicle (trajectories, lanes, run.json)."""
+    """Simulate a network at 20 Hz and record it.
+
+    With --hazards N: hazards strike the targets until N safety-critical events are recorded
+    (events, tracks, lanes, run.json), then a Table II-style summary is printed. Without: every
+    vehicle is recorded (trajectories, lanes, run.json).
+    """
     if backend not in ("libsumo", "traci"):
         fail(f"unknown backend {backend!r}: use libsumo or traci", code=2)
     spec = _resolve_net(net, routes)
@@ -79,10 +94,14 @@ def run_command(
         fail(str(err), code=2)
     if not spec.route_files:
         try:
-            spec = netlib.generate_routes(spec, out_dir, duration, seed)
+            spec = netlib.generate_routes(spec, out_dir, duration or 3600.0, seed)
         except netlib.NetError as err:
             fail(str(err))
         console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
+    if hazards is not None:
+        _run_hazards(spec, out_dir, hazards, targets, duration, seed, scale, backend, gui)
+        return
+    duration = 600.0 if duration is None else duration
     config = RunConfig(
         duration=duration,
         seed=seed,
@@ -114,6 +133,60 @@ def run_command(
     )
     if summary.interrupted:
         raise typer.Exit(130)
+
+
+def _run_hazards(
+    spec: netlib.NetSpec,
+    out_dir: Path,
+    hazards: int,
+    targets: int,
+    duration: float | None,
+    seed: int,
+    scale: float,
+    backend: str,
+    gui: bool,
+) -> None:
+    from cosim.scenario import HazardRunConfig, HazardRunner, table_ii
+
+    config = HazardRunConfig(
+        hazards=hazards,
+        targets=targets,
+        max_time=duration or 0.0,
+        seed=seed,
+        scale=scale,
+        backend="traci" if gui else backend,  # type: ignore[arg-type]
+        gui=gui,
+    )
+    columns = (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:>5.0f}/{task.total:.0f} events"),
+        TextColumn("{task.fields[sim]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as bar:
+        task = bar.add_task(spec.name, total=hazards, sim="")
+
+        def progress(events: int, sim_s: float, wall_s: float) -> None:
+            rtf = sim_s / max(wall_s, 1e-9)
+            bar.update(
+                task, completed=events, sim=f"{sim_s:7.0f} s simulated, {rtf:5.1f}x real time"
+            )
+
+        summary = HazardRunner(spec, config, out_dir, progress=progress).run()
+        bar.update(task, completed=summary.events)
+    console.print(table_ii(summary), highlight=False)
+    console.print(
+        f"{summary.events} events in {summary.simulated_time:.0f} s simulated, "
+        f"{summary.wall_time:.1f} s wall ({summary.real_time_factor:.1f}x real time, "
+        f"{summary.events_per_hour:.0f} events/hour); {summary.aborted_hazards} hazards dropped "
+        f"before onset -> {out_dir}",
+        highlight=False,
+    )
+    if summary.interrupted:
+        raise typer.Exit(130)
+    if summary.events < hazards:
+        fail(f"stopped after {summary.events} of {hazards} events: {summary.stopped_reason}")
 
 
 def main() -> None:

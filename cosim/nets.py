@@ -31,6 +31,7 @@ class NetSpec:
         description: one line.
         on_ramp_edges: edges of on-ramps and acceleration lanes (merging conflicts start there).
         off_ramp_edges: edges of off-ramps.
+        main_edges: edges of the main road, where targets are chosen (empty: any edge).
         bundled: True for a network of `sumo_nets/`.
     """
 
@@ -40,6 +41,7 @@ class NetSpec:
     description: str = ""
     on_ramp_edges: tuple[str, ...] = ()
     off_ramp_edges: tuple[str, ...] = ()
+    main_edges: tuple[str, ...] = ()
     bundled: bool = False
     meta: dict[str, object] = field(default_factory=dict, compare=False)
 
@@ -65,6 +67,7 @@ def bundled(name: str) -> NetSpec:
         description=str(meta.get("description", "")),
         on_ramp_edges=tuple(meta.get("on_ramp_edges", ())),
         off_ramp_edges=tuple(meta.get("off_ramp_edges", ())),
+        main_edges=tuple(meta.get("main_edges", ())),
         bundled=True,
         meta=meta,
     )

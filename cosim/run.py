@@ -21,7 +21,13 @@ from cosim.recording import TrajectoryRecorder
 from cosim.schema import write_table, write_text_atomic
 from cosim.simulation import Backend, Simulation
 
-OUTPUT_FILES = ("trajectories.parquet", "lanes.parquet", "run.json")
+OUTPUT_FILES = (
+    "trajectories.parquet",
+    "lanes.parquet",
+    "run.json",
+    "events.parquet",
+    "tracks.parquet",
+)
 
 
 class OutputError(ValueError):

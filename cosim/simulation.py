@@ -174,6 +174,10 @@ class Simulation:
         self._vclass: list[str] = []
         self._open = False
         self._time = 0.0
+        self.kinematics: dict[str, tuple[float, float, float]] = {}
+        """(speed, accel, yaw_rate) of vehicles the project drives itself with `moveToXY`, for
+        the next frame: SUMO infers their speed from the displacement and reports no
+        acceleration, so the driver model's own values are recorded instead."""
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -261,6 +265,14 @@ class Simulation:
         x, y = front_to_centre(pos[:, 0], pos[:, 1], heading, self._length)
         yaw_rate = np.nan_to_num(wrap_angle(heading - self._heading) / self.dt, nan=0.0)
         self._heading = heading
+        if self.kinematics:
+            index = {vid: i for i, vid in enumerate(ids)}
+            speed, accel = speed.copy(), accel.copy()
+            for vid, (v, a, w) in self.kinematics.items():
+                i = index.get(vid)
+                if i is not None:
+                    speed[i], accel[i], yaw_rate[i] = v, a, w
+            self.kinematics = {}
         return Frame(
             step=self.step_index - 1,
             time=self._time,

@@ -46,7 +46,9 @@ def main() -> None:
     )
     commands = {
         "bare sumo": [sumo_binary("sumo"), *base],
-        "bare sumo + --fcd-output": [sumo_binary("sumo"), *base, "--fcd-output", str(tmp / "fcd.xml")],
+        "bare sumo + --fcd-output": [
+            sumo_binary("sumo"), *base, "--fcd-output", str(tmp / "fcd.xml"),
+        ],
         "cosim run (libsumo, recording)": [
             sys.executable, "-m", "cosim", "run", "--net", args.net, "--seed", str(args.seed),
             "--duration", str(args.duration), "--out", str(tmp / "run"), "--overwrite",

@@ -1,0 +1,130 @@
+"""Safety-critical events: the 10 s window around a hazard onset and its labels.
+
+A window is 5 s before to 5 s after onset at 20 Hz (200 frames, onset at frame 100) and holds
+every vehicle within 100 m of the target at some frame. Labels follow `shared/spec/data.md`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.simulation import Frame
+
+WINDOW_BEFORE = 100
+"""Frames before the onset (5 s at 20 Hz)."""
+WINDOW_AFTER = 100
+"""Frames from the onset on, onset included (5 s at 20 Hz)."""
+WINDOW = WINDOW_BEFORE + WINDOW_AFTER
+NEIGHBOUR_RADIUS = 100.0
+"""Vehicles within this distance (m) of the target at some frame belong to the window."""
+
+BRAKE_THRESHOLD = 3.0
+"""A deceleration (m/s^2) above this, held for `HOLD_FRAMES`, counts as braking."""
+STEER_THRESHOLD = 0.5
+"""A lateral deviation (m) from the target's lane centre path above this counts as steering."""
+HOLD_FRAMES = 3
+"""Frames (0.15 s) a braking deceleration must last to count (not a one-step glitch)."""
+
+COLLISION_BINS = ("non_collision", "collision_1s", "collision_2s", "collision_5s")
+"""Groups by the time of first contact after onset: none, (0, 1], (1, 2], (2, 5] s."""
+
+
+def collision_bin(collision_time: float | None) -> str:
+    """The collision-time group of an event (`COLLISION_BINS`)."""
+    if collision_time is None or not np.isfinite(collision_time) or collision_time > 5.0:
+        return "non_collision"
+    if collision_time <= 1.0:
+        return "collision_1s"
+    if collision_time <= 2.0:
+        return "collision_2s"
+    return "collision_5s"
+
+
+def first_sustained(mask: np.ndarray, hold: int) -> int | None:
+    """Index of the first run of at least `hold` consecutive True values, or None."""
+    run = 0
+    for i, m in enumerate(mask.tolist()):
+        run = run + 1 if m else 0
+        if run >= hold:
+            return i - hold + 1
+    return None
+
+
+def maneuver_label(accel: np.ndarray, lateral: np.ndarray) -> str:
+    """Label the target's manoeuvre from its recorded motion after onset.
+
+    Args:
+        accel: longitudinal acceleration (m/s^2) per frame from the onset on, `(F,)`.
+        lateral: lateral offset (m) from the target's lane centre path per frame, `(F,)`.
+
+    Returns:
+        `braking_only`, `steering_only`, `braking_then_steering`, `steering_then_braking` or
+        `none`: braking is a deceleration above `BRAKE_THRESHOLD` held `HOLD_FRAMES`; steering
+        a deviation of the lateral offset from its onset value above `STEER_THRESHOLD`.
+    """
+    brake = first_sustained(accel <= -BRAKE_THRESHOLD, HOLD_FRAMES)
+    steer = first_sustained(np.abs(lateral - lateral[0]) > STEER_THRESHOLD, 1)
+    if brake is None and steer is None:
+        return "none"
+    if steer is None:
+        return "braking_only"
+    if brake is None:
+        return "steering_only"
+    return "braking_then_steering" if brake <= steer else "steering_then_braking"
+
+
+@dataclass
+class WindowRows:
+    """The rows of one event's window, column-wise (see `cosim.schema.TRACKS`)."""
+
+    columns: dict[str, object]
+    vehicles: list[str]
+
+
+def window_rows(
+    event_id: int,
+    frames: Sequence[Frame],
+    target_id: str,
+    hazard_id: str,
+    radius: float = NEIGHBOUR_RADIUS,
+) -> WindowRows:
+    """Build the tracks rows of one window from its `WINDOW` frames (onset at index 100).
+
+    Keeps every vehicle within `radius` of the target at some frame where both exist.
+    """
+    keep: set[str] = set()
+    for f in frames:
+        if target_id not in f.vehicle_id:
+            continue
+        i = f.vehicle_id.index(target_id)
+        near = np.hypot(f.x - f.x[i], f.y - f.y[i]) <= radius
+        keep.update(v for v, n in zip(f.vehicle_id, near.tolist(), strict=True) if n)
+    counts = [len(f) for f in frames]
+    all_ids = np.array([v for f in frames for v in f.vehicle_id], dtype=object)
+    sel = np.isin(all_ids, np.array(sorted(keep), dtype=object))
+    frame_index = np.repeat(np.arange(len(frames), dtype=np.int32), counts)[sel]
+    ids = all_ids[sel]
+    role = np.full(len(ids), "background", dtype=object)
+    role[ids == hazard_id] = "hazard"
+    role[ids == target_id] = "target"
+    cols: dict[str, object] = {
+        "event_id": np.full(len(ids), event_id, dtype=np.int64),
+        "frame": frame_index,
+        "t": np.round((frame_index - WINDOW_BEFORE) * 0.05, 10),
+        "role": role.tolist(),
+        "vehicle_id": ids.tolist(),
+        "lane_id": [
+            lane or None
+            for lane, k in zip(
+                (lane for f in frames for lane in f.lane_id), sel.tolist(), strict=True
+            )
+            if k
+        ],
+        "vclass": np.array([c for f in frames for c in f.vclass], dtype=object)[sel].tolist(),
+    }
+    for name in ("x", "y", "heading", "speed", "accel", "yaw_rate", "length", "width"):
+        cols[name] = np.concatenate([getattr(f, name) for f in frames])[sel]
+    return WindowRows(columns=cols, vehicles=sorted(keep))

@@ -1,0 +1,284 @@
+"""Hazard-triggering vehicles (the paper's Section V.A): choose one, make it misbehave.
+
+For a target with no active event and past its cooldown, every nearby background vehicle's
+risk toward the target is computed with `risk.pairwise_risk`; among the vehicles placed for the
+conflict type drawn for this attempt, the one with the highest risk becomes the hazard:
+
+- `rear_end`: the leader in the target's lane brakes hard (jerk-limited ramp to a deceleration
+  drawn from a Gaussian);
+- `cut_in`: a vehicle ahead in an adjacent lane moves into the target's lane with a small gap;
+- `merge`: a vehicle on an acceleration lane forces its way in front of the target.
+
+The hazard vehicle's SUMO safety checks (speed mode, lane-change mode) are off for the
+manoeuvre and restored afterwards. Hazard onset is the step at which its behaviour crosses a
+threshold drawn per event: deceleration for `rear_end`, lateral offset from its lane centre for
+`cut_in` and `merge`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cosim.roads import Path2D, RoadMap
+
+CONFLICT_TYPES = ("rear_end", "cut_in", "merge")
+
+SPEED_MODE_DEFAULT = 31
+SPEED_MODE_UNSAFE = 0  # no safe-speed, acceleration, deceleration or right-of-way checks
+LANE_CHANGE_MODE_NONE = 0  # no lane changes of its own; TraCI changes ignore others
+
+
+@dataclass(frozen=True)
+class Gauss:
+    """A Gaussian clipped to [lo, hi]: how per-event thresholds and strengths are drawn."""
+
+    mean: float
+    sd: float
+    lo: float
+    hi: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        """One clipped sample."""
+        return float(np.clip(rng.normal(self.mean, self.sd), self.lo, self.hi))
+
+
+@dataclass(frozen=True)
+class HazardParams:
+    """Every knob of the hazard triggering, with the defaults the bundled nets are tuned for.
+
+    Attributes:
+        cooldown: seconds after a target's event before it can get the next (paper: 30 s).
+        search_radius: background vehicles within this distance (m) are scored.
+        search_every: steps between two hazard searches for an idle target.
+        conflict_weights: how often each conflict type is attempted (paper's Table II shares);
+            renormalised over the types the network offers.
+        rear_end_gap: (min, max) bumper gap (m) to the leader for a rear-end.
+        cut_in_gap: (min, max) longitudinal gap (m) from the target's front to the intruder's
+            rear for a cut-in or a merge.
+        rear_end_decel: the leader's braking (m/s^2).
+        rear_end_jerk: how fast that braking builds up (m/s^3).
+        rear_end_brake_time: how long the leader brakes (s), then holds its speed.
+        cut_in_lat_speed: mean lateral speed of the lane change (m/s).
+        cut_in_decel: braking of the intruder once in the lane (m/s^2).
+        decel_threshold: deceleration (m/s^2) that marks a rear-end onset.
+        lateral_threshold: offset (m) from its lane centre that marks a cut-in/merge onset.
+        onset_timeout: seconds a triggered hazard may take to reach its onset, else it is
+            dropped (e.g. SUMO could not let it move).
+        no_hazard_timeout: simulated seconds without any new hazard before a run gives up.
+        warmup: simulated seconds of background traffic before targets are chosen.
+    """
+
+    cooldown: float = 30.0
+    search_radius: float = 100.0
+    search_every: int = 5
+    conflict_weights: dict[str, float] = field(
+        default_factory=lambda: {"cut_in": 0.60, "merge": 0.18, "rear_end": 0.22}
+    )
+    rear_end_gap: tuple[float, float] = (4.0, 40.0)
+    cut_in_gap: tuple[float, float] = (1.0, 22.0)
+    rear_end_decel: Gauss = Gauss(6.5, 1.5, 3.5, 9.5)
+    rear_end_jerk: float = 20.0
+    rear_end_brake_time: Gauss = Gauss(2.5, 0.8, 1.0, 5.0)
+    cut_in_lat_speed: Gauss = Gauss(1.6, 0.4, 0.8, 3.0)
+    cut_in_decel: Gauss = Gauss(2.0, 1.2, 0.0, 5.0)
+    decel_threshold: Gauss = Gauss(3.0, 0.5, 2.0, 4.5)
+    lateral_threshold: Gauss = Gauss(0.5, 0.15, 0.25, 1.0)
+    onset_timeout: float = 4.0
+    no_hazard_timeout: float = 600.0
+    warmup: float = 60.0
+
+
+@dataclass
+class Candidate:
+    """A background vehicle placed for a conflict with the target."""
+
+    vehicle_id: str
+    conflict_type: str
+    gap: float  # m, bumper to bumper along the road
+    side: int  # +1 left of the target, -1 right, 0 same lane
+
+
+def merge_lanes(
+    road: RoadMap, on_ramp_edges: tuple[str, ...], main_edges: tuple[str, ...]
+) -> set[str]:
+    """Lanes from which a vehicle merges into the main road.
+
+    Lane 0 of a main edge that is also an on-ramp edge: the acceleration lane beside the main
+    lanes.
+    """
+    lanes = set()
+    for edge in on_ramp_edges:
+        if edge in main_edges:
+            lane = f"{edge}_0"
+            if lane in road.lanes:
+                lanes.add(lane)
+    return lanes
+
+
+def find_candidates(
+    api: Any, target: str, merge_from: set[str], p: HazardParams
+) -> list[Candidate]:
+    """Background vehicles placed for each conflict type, from SUMO's leader/neighbour queries."""
+    out: list[Candidate] = []
+    leader = api.vehicle.getLeader(target, p.rear_end_gap[1])
+    if leader and leader[0] and p.rear_end_gap[0] <= leader[1] <= p.rear_end_gap[1]:
+        out.append(Candidate(leader[0], "rear_end", float(leader[1]), 0))
+    # getNeighbors mode bits: 1 = left (else right), 2 = leaders (else followers).
+    for mode, side in ((3, 1), (2, -1)):
+        for vid, dist in api.vehicle.getNeighbors(target, mode):
+            if not p.cut_in_gap[0] <= dist <= p.cut_in_gap[1]:
+                continue
+            lane = api.vehicle.getLaneID(vid)
+            kind = "merge" if lane in merge_from else "cut_in"
+            out.append(Candidate(vid, kind, float(dist), side))
+    return out
+
+
+class Hazard:
+    """A background vehicle executing its hazard; call `step` once per simulation step.
+
+    Attributes:
+        onset: True from the step its behaviour crossed the threshold.
+        done: True once its manoeuvre is over (it may still be held until the event ends).
+    """
+
+    conflict_type: str
+
+    def __init__(self, api: Any, vehicle_id: str, rng: np.random.Generator) -> None:
+        self.api = api
+        self.vehicle_id = vehicle_id
+        self.rng = rng
+        self.onset = False
+        self.released = False
+        self._speed_mode = int(api.vehicle.getSpeedMode(vehicle_id))
+        self._lc_mode = int(api.vehicle.getLaneChangeMode(vehicle_id))
+        api.vehicle.setSpeedMode(vehicle_id, SPEED_MODE_UNSAFE)
+        api.vehicle.setLaneChangeMode(vehicle_id, LANE_CHANGE_MODE_NONE)
+
+    def step(self, dt: float) -> tuple[float, float, float] | None:
+        """Command the next step; return (speed, accel, yaw_rate) if it drives it itself."""
+        raise NotImplementedError
+
+    def stop(self) -> None:
+        """After a collision: stand still where it is until removed."""
+        self.api.vehicle.setSpeedMode(self.vehicle_id, SPEED_MODE_UNSAFE)
+        self.api.vehicle.setSpeed(self.vehicle_id, 0.0)
+
+    def release(self) -> None:
+        """Give the vehicle back to SUMO with its safety checks restored."""
+        if self.released:
+            return
+        self.released = True
+        if self.vehicle_id in self.api.vehicle.getIDList():
+            self.api.vehicle.setSpeed(self.vehicle_id, -1)
+            self.api.vehicle.setSpeedMode(self.vehicle_id, self._speed_mode)
+            self.api.vehicle.setLaneChangeMode(self.vehicle_id, self._lc_mode)
+
+
+class RearEndHazard(Hazard):
+    """The leader brakes hard: a jerk-limited ramp to the drawn deceleration, held for a while."""
+
+    conflict_type = "rear_end"
+
+    def __init__(
+        self, api: Any, vehicle_id: str, rng: np.random.Generator, p: HazardParams
+    ) -> None:
+        super().__init__(api, vehicle_id, rng)
+        self.decel = p.rear_end_decel.draw(rng)
+        self.jerk = p.rear_end_jerk
+        self.brake_time = p.rear_end_brake_time.draw(rng)
+        self.threshold = p.decel_threshold.draw(rng)
+        self.speed = float(api.vehicle.getSpeed(vehicle_id))
+        self.accel = 0.0
+        self.t = 0.0
+
+    def step(self, dt: float) -> tuple[float, float, float] | None:
+        """Brake (ramp), then hold speed; the onset is when deceleration passes the threshold."""
+        want = -self.decel if self.t < self.brake_time else 0.0
+        self.accel = float(np.clip(want, self.accel - self.jerk * dt, self.accel + self.jerk * dt))
+        self.speed = max(0.0, self.speed + self.accel * dt)
+        if -self.accel >= self.threshold and self.speed > 0:
+            self.onset = True
+        self.t += dt
+        self.api.vehicle.setSpeed(self.vehicle_id, self.speed)
+        return None
+
+
+class LaneIntrusion(Hazard):
+    """Cut-in or merge: move into the target's lane in front of it, then brake a little.
+
+    The lateral motion is a minimum-jerk profile along the target's lane, driven with
+    `moveToXY`, so it is smooth and its onset is well defined.
+    """
+
+    def __init__(
+        self,
+        api: Any,
+        vehicle_id: str,
+        rng: np.random.Generator,
+        p: HazardParams,
+        conflict_type: str,
+        lane_path: Path2D,
+        state: tuple[float, float, float, float, float],
+    ) -> None:
+        super().__init__(api, vehicle_id, rng)
+        self.conflict_type = conflict_type
+        x, y, heading, speed, self.length = state
+        self.path = lane_path
+        self.s, self.d0, _ = lane_path.project(x, y)
+        self.speed = speed
+        lat_speed = p.cut_in_lat_speed.draw(rng)
+        # A minimum-jerk profile peaks at 1.875 times its mean lateral speed.
+        self.duration = max(abs(self.d0) / lat_speed, 1.0)
+        self.decel = p.cut_in_decel.draw(rng)
+        self.threshold = p.lateral_threshold.draw(rng)
+        self.t = 0.0
+        self.accel = 0.0
+        self.heading = heading
+
+    def step(self, dt: float) -> tuple[float, float, float] | None:
+        """Advance along the target's lane, closing the lateral offset to 0."""
+        self.t += dt
+        tau = min(self.t / self.duration, 1.0)
+        d = self.d0 * (1.0 - (10 * tau**3 - 15 * tau**4 + 6 * tau**5))
+        d_dot = (
+            -self.d0 * (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / self.duration if tau < 1 else 0.0
+        )
+        if abs(d - self.d0) >= self.threshold:
+            self.onset = True
+        want = -self.decel if tau > 0.5 else 0.0
+        self.accel = float(np.clip(want, self.accel - 10.0 * dt, self.accel + 10.0 * dt))
+        new_speed = max(0.0, self.speed + self.accel * dt)
+        self.s += 0.5 * (self.speed + new_speed) * dt
+        self.speed = new_speed
+        x, y = self.path.point_at(self.s, d)
+        _, _, road_heading = self.path.project(x, y)
+        heading = road_heading + math.atan2(d_dot, max(self.speed, 0.5))
+        yaw_rate = math.remainder(heading - self.heading, 2 * math.pi) / dt
+        self.heading = heading
+        move_to(self.api, self.vehicle_id, x, y, heading, self.length, self.speed)
+        return self.speed, self.accel, yaw_rate
+
+    def stop(self) -> None:
+        """After a collision: stand still where it is."""
+        self.decel, self.accel, self.speed = 0.0, 0.0, 0.0
+
+
+def move_to(
+    api: Any, vid: str, x: float, y: float, heading: float, length: float, speed: float
+) -> None:
+    """Place a vehicle's footprint centre at (x, y) with `heading` (rad) for the next step.
+
+    `moveToXY` takes the front bumper and navigational degrees; keepRoute=1 keeps it on its
+    route's edges but at the exact position, off the lane centre if need be. Its previous speed
+    is set so SUMO's followers and the hand-back see the model's speed.
+    """
+    fx = x + 0.5 * length * math.cos(heading)
+    fy = y + 0.5 * length * math.sin(heading)
+    angle = (90.0 - math.degrees(heading)) % 360.0
+    api.vehicle.moveToXY(vid, "", -1, fx, fy, angle, 1)
+    api.vehicle.setPreviousSpeed(vid, speed)

@@ -1,0 +1,579 @@
+"""`cosim run --hazards N`: targets drive, hazards strike, drivers react, events are recorded.
+
+The loop per step: read all vehicles (one subscription call), update every active event (onset,
+reaction, contact, end of window), look for new hazards for idle targets, then push this step's
+commands (hazard vehicles, evasive drivers) for SUMO's next step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+import risk
+from cosim.drivers import (
+    PROFILES,
+    BicycleState,
+    DriverProfile,
+    EvasiveDriver,
+    ReactionPlan,
+    draw_plan,
+)
+from cosim.events import (
+    COLLISION_BINS,
+    WINDOW,
+    WINDOW_AFTER,
+    WINDOW_BEFORE,
+    collision_bin,
+    maneuver_label,
+    window_rows,
+)
+from cosim.hazards import (
+    CONFLICT_TYPES,
+    Candidate,
+    Hazard,
+    HazardParams,
+    LaneIntrusion,
+    RearEndHazard,
+    find_candidates,
+    merge_lanes,
+    move_to,
+)
+from cosim.lanes import lanes_table
+from cosim.nets import NetSpec
+from cosim.recording import TrajectoryRecorder
+from cosim.roads import RoadMap
+from cosim.run import RunConfig, write_run_json
+from cosim.schema import EVENTS, TRACKS, AtomicParquetWriter, write_table
+from cosim.simulation import Frame, Simulation
+
+STEP = 0.05
+MANEUVER_NAMES = (
+    "braking_only",
+    "steering_only",
+    "braking_then_steering",
+    "steering_then_braking",
+    "none",
+)
+
+
+@dataclass
+class HazardRunConfig(RunConfig):
+    """A hazard run: `RunConfig` plus how many events, how many targets and the hazard knobs.
+
+    Attributes:
+        hazards: run until this many events have completed their windows.
+        targets: vehicles whose drivers react to hazards.
+        max_time: simulated seconds after which the run stops whatever the count (0 = none).
+        record_trajectories: also write the continuous `trajectories.parquet`.
+        first_event_id: event ids count up from here (unique ids across a dataset's shards).
+        hazard: the hazard knobs.
+        profiles: the driver population each event draws its driver from.
+        target_ids: use exactly these vehicles as targets (staged scenarios) instead of
+            choosing `targets` vehicles spread over the main road.
+    """
+
+    hazards: int = 50
+    targets: int = 4
+    max_time: float = 0.0
+    record_trajectories: bool = False
+    first_event_id: int = 0
+    hazard: HazardParams = field(default_factory=HazardParams)
+    profiles: tuple[DriverProfile, ...] = PROFILES
+    target_ids: tuple[str, ...] = ()
+
+
+@dataclass
+class HazardSummary:
+    """What a hazard run did (Table II counts and the loop's figures); saved in `run.json`."""
+
+    events: int = 0
+    by_conflict: dict[str, int] = field(default_factory=dict)
+    by_collision: dict[str, int] = field(default_factory=dict)
+    by_maneuver: dict[str, int] = field(default_factory=dict)
+    aborted_hazards: int = 0
+    sumo_agrees: int = 0
+    sumo_disagrees: int = 0
+    merges_possible: bool = True
+    steps: int = 0
+    simulated_time: float = 0.0
+    wall_time: float = 0.0
+    real_time_factor: float = 0.0
+    events_per_hour: float = 0.0
+    teleports: int = 0
+    stopped_reason: str = ""
+    interrupted: bool = False
+
+
+@dataclass
+class ActiveEvent:
+    """One hazard in progress, from trigger to the end of its window."""
+
+    event_id: int
+    slot: int
+    target_id: str
+    hazard: Hazard
+    conflict_type: str
+    side: int
+    profile: DriverProfile
+    trigger_step: int
+    onset_step: int | None = None
+    plan: ReactionPlan | None = None
+    driver: EvasiveDriver | None = None
+    onset_lane: str = ""
+    collision_time: float | None = None
+    collision_partner: str | None = None
+    collision_rel_speed: float | None = None
+    sumo_contact: bool = False
+    crashed: set[str] = field(default_factory=set)
+
+
+@dataclass
+class TargetSlot:
+    """A target vehicle and when it may get its next hazard."""
+
+    vehicle_id: str | None = None
+    ready_at: float = 0.0
+    wanted: str | None = None  # conflict type to stage next
+    wanted_since: float = 0.0
+
+
+def _states(frame: Frame, rows: np.ndarray) -> risk.VehicleStates:
+    return risk.VehicleStates(
+        x=frame.x[rows], y=frame.y[rows], heading=frame.heading[rows],
+        speed=frame.speed[rows], yaw_rate=frame.yaw_rate[rows],
+        length=frame.length[rows], width=frame.width[rows],
+        mass=np.array([risk.mass_of_vclass(c) for c in frame.vclass])[rows],
+    )  # fmt: skip
+
+
+def _box(frame: Frame, rows: np.ndarray | int) -> np.ndarray:
+    return np.stack(
+        [frame.x[rows], frame.y[rows], frame.heading[rows], frame.length[rows], frame.width[rows]],
+        axis=-1,
+    )
+
+
+ProgressFn = Callable[[int, float, float], None]
+"""Called now and then with (events done, simulated seconds, wall seconds)."""
+
+
+class HazardRunner:
+    """Run SUMO until `config.hazards` events are recorded into `out`."""
+
+    def __init__(
+        self, net: NetSpec, config: HazardRunConfig, out: Path, progress: ProgressFn | None = None
+    ) -> None:
+        self.net = net
+        self.config = config
+        self.p = config.hazard
+        self.out = out
+        self.progress = progress
+        self.rng = np.random.default_rng(config.seed)
+        self.road = RoadMap(net.net_file)
+        self.merge_from = merge_lanes(self.road, net.on_ramp_edges, net.main_edges)
+        self.main_edges = set(net.main_edges)
+        weights = {k: v for k, v in self.p.conflict_weights.items() if k in CONFLICT_TYPES}
+        if not self.merge_from:
+            weights.pop("merge", None)
+        total = sum(weights.values())
+        self.types = list(weights)
+        self.type_p = np.array([weights[k] / total for k in self.types])
+        self.slots = (
+            [TargetSlot(vehicle_id=v) for v in config.target_ids]
+            if config.target_ids
+            else [TargetSlot() for _ in range(config.targets)]
+        )
+        self.active: list[ActiveEvent] = []
+        self.busy: set[str] = set()  # vehicles in an active event (target, hazard, crashed)
+        self.to_remove: set[str] = set()
+        self.next_event_id = config.first_event_id
+        self.summary = HazardSummary(merges_possible=bool(self.merge_from))
+        self.event_rows: list[dict[str, Any]] = []
+        self.buffer: deque[Frame] = deque(maxlen=WINDOW)
+        self.last_trigger_time = 0.0
+
+    # -- the loop ----------------------------------------------------------------------------
+    def run(self) -> HazardSummary:
+        """Simulate and record; returns the summary also written to `run.json`."""
+        cfg = self.config
+        write_table(self.out / "lanes.parquet", lanes_table(self.net.net_file, self.net.name))
+        sim = Simulation(self.net, cfg.seed, cfg.scale, cfg.backend, cfg.gui, cfg.extra_sumo_args)
+        self.sim = sim
+        self.api = sim.api
+        t0 = time.perf_counter()
+        recorder = (
+            TrajectoryRecorder(self.out / "trajectories.parquet")
+            if cfg.record_trajectories
+            else None
+        )
+        tracks = AtomicParquetWriter(self.out / "tracks.parquet", TRACKS)
+        try:
+            with sim:
+                while self.summary.events < cfg.hazards:
+                    frame = sim.step()
+                    self.buffer.append(frame)
+                    if recorder is not None:
+                        recorder.add(frame)
+                    self.summary.steps += 1
+                    if frame.time >= self.p.warmup:
+                        self._step(frame, tracks)
+                    if self.progress is not None and self.summary.steps % 20 == 0:
+                        self.progress(self.summary.events, frame.time, time.perf_counter() - t0)
+                    if cfg.max_time and frame.time >= cfg.max_time:
+                        self.summary.stopped_reason = f"reached --max-time {cfg.max_time:g} s"
+                        break
+                    idle_for = frame.time - max(self.last_trigger_time, self.p.warmup)
+                    if idle_for > self.p.no_hazard_timeout:
+                        self.summary.stopped_reason = (
+                            f"no hazard could be triggered for {self.p.no_hazard_timeout:g} s of "
+                            "simulated time (too little traffic, or no lane to stage one on)"
+                        )
+                        break
+        except KeyboardInterrupt:
+            self.summary.interrupted = True
+            self.summary.stopped_reason = "interrupted"
+        finally:
+            tracks.close()
+            if recorder is not None:
+                recorder.close()
+            write_table(
+                self.out / "events.parquet", pa.Table.from_pylist(self.event_rows, schema=EVENTS)
+            )
+        s = self.summary
+        s.wall_time = time.perf_counter() - t0
+        s.simulated_time = s.steps * STEP
+        s.real_time_factor = s.simulated_time / max(s.wall_time, 1e-9)
+        s.events_per_hour = s.events / max(s.wall_time, 1e-9) * 3600.0
+        s.teleports = sim.teleports
+        write_run_json(self.out, self.net, cfg, sim.command, s)
+        return s
+
+    def _step(self, frame: Frame, tracks: AtomicParquetWriter) -> None:
+        index = {vid: i for i, vid in enumerate(frame.vehicle_id)}
+        self._maintain_targets(frame, index)
+        for ev in list(self.active):
+            self._update_event(ev, frame, index, tracks)
+        # A window needs 5 s of history before its onset.
+        if self.summary.steps % self.p.search_every == 0 and frame.step >= WINDOW_BEFORE:
+            for slot_i, slot in enumerate(self.slots):
+                vid = slot.vehicle_id
+                if (
+                    vid is None
+                    or vid in self.busy
+                    or frame.time < slot.ready_at
+                    or vid not in index
+                ):
+                    continue
+                self._try_trigger(slot_i, slot, frame, index)
+        for ev in self.active:
+            self._command(ev)
+
+    # -- targets -----------------------------------------------------------------------------
+    def _maintain_targets(self, frame: Frame, index: dict[str, int]) -> None:
+        if self.config.target_ids:
+            return  # staged: the targets are given
+        targets = {s.vehicle_id for s in self.slots}
+        for slot in self.slots:
+            if slot.vehicle_id is not None and slot.vehicle_id in index:
+                continue
+            if slot.vehicle_id is not None and slot.vehicle_id in self.busy:
+                continue  # its event is being closed
+            rows = [
+                i for i, vid in enumerate(frame.vehicle_id)
+                if vid not in targets and vid not in self.busy and frame.vclass[i] == "passenger"
+                and self._on_main_road(frame.lane_id[i])
+            ]  # fmt: skip
+            if not rows:
+                return
+            taken = [index[t] for t in targets if t is not None and t in index]
+            if taken:
+                # Spread targets: the candidate farthest from the existing ones.
+                d = np.min(np.hypot(
+                    frame.x[rows][:, None] - frame.x[taken][None, :],
+                    frame.y[rows][:, None] - frame.y[taken][None, :],
+                ), axis=1)  # fmt: skip
+                pick = rows[int(np.argmax(d))]
+            else:
+                pick = rows[int(self.rng.integers(len(rows)))]
+            slot.vehicle_id = frame.vehicle_id[pick]
+            slot.ready_at = frame.time + 5.0  # let it settle before its first hazard
+            slot.wanted = None
+            targets.add(slot.vehicle_id)
+            self.api.vehicle.setColor(slot.vehicle_id, (220, 30, 30, 255))
+
+    def _on_main_road(self, lane_id: str) -> bool:
+        lane = self.road.lanes.get(lane_id)
+        if lane is None or lane.internal:
+            return False
+        return not self.main_edges or lane.edge_id in self.main_edges
+
+    # -- triggering --------------------------------------------------------------------------
+    def _try_trigger(
+        self, slot_i: int, slot: TargetSlot, frame: Frame, index: dict[str, int]
+    ) -> None:
+        target = slot.vehicle_id
+        assert target is not None
+        targets = {s.vehicle_id for s in self.slots}
+        if slot.wanted is None or frame.time - slot.wanted_since > 60.0:
+            slot.wanted = self.types[int(self.rng.choice(len(self.types), p=self.type_p))]
+            slot.wanted_since = frame.time
+        if (
+            frame.lane_id[index[target]] not in self.road.lanes
+            or self.road.lanes[frame.lane_id[index[target]]].internal
+        ):
+            return
+        candidates = [
+            c for c in find_candidates(self.api, target, self.merge_from, self.p)
+            if c.conflict_type == slot.wanted and c.vehicle_id in index
+            and c.vehicle_id not in self.busy and c.vehicle_id not in targets
+        ]  # fmt: skip
+        if not candidates:
+            return
+        # Risk of every nearby background vehicle toward the target; the riskiest placed one
+        # becomes the hazard (the paper's selection rule).
+        ti = index[target]
+        rows = np.array([index[c.vehicle_id] for c in candidates])
+        pr = risk.pairwise_risk(_states(frame, np.array([ti])), _states(frame, rows[:, None]))
+        score = pr.R[:, 0] + 1e-6 * pr.p[:, 0]
+        best = candidates[int(np.argmax(score))]
+        self._start_event(slot_i, slot, best, frame, index)
+
+    def _start_event(
+        self, slot_i: int, slot: TargetSlot, cand: Candidate, frame: Frame, index: dict[str, int]
+    ) -> None:
+        target = slot.vehicle_id
+        assert target is not None
+        h = cand.vehicle_id
+        hi = index[h]
+        if cand.conflict_type == "rear_end":
+            hazard: Hazard = RearEndHazard(self.api, h, self.rng, self.p)
+        else:
+            lane = frame.lane_id[index[target]]
+            path = self.road.path_ahead(lane, list(self.api.vehicle.getRoute(target)))
+            state = (float(frame.x[hi]), float(frame.y[hi]), float(frame.heading[hi]),
+                     float(frame.speed[hi]), float(frame.length[hi]))  # fmt: skip
+            hazard = LaneIntrusion(self.api, h, self.rng, self.p, cand.conflict_type, path, state)
+        profiles = self.config.profiles
+        profile = profiles[int(self.rng.integers(len(profiles)))]
+        ev = ActiveEvent(
+            event_id=self.next_event_id, slot=slot_i, target_id=target, hazard=hazard,
+            conflict_type=cand.conflict_type, side=cand.side, profile=profile,
+            trigger_step=frame.step,
+        )  # fmt: skip
+        self.next_event_id += 1
+        self.active.append(ev)
+        self.busy.update((target, h))
+        self.last_trigger_time = frame.time
+        slot.wanted = None
+        self.api.vehicle.setColor(h, (40, 80, 230, 255))
+
+    # -- an event's life ---------------------------------------------------------------------
+    def _update_event(
+        self, ev: ActiveEvent, frame: Frame, index: dict[str, int], tracks: AtomicParquetWriter
+    ) -> None:
+        if ev.target_id not in index or ev.hazard.vehicle_id not in index:
+            self._abort(ev)
+            return
+        ti = index[ev.target_id]
+        if ev.onset_step is None:
+            if ev.hazard.onset:
+                ev.onset_step = frame.step
+                ev.onset_lane = frame.lane_id[ti]
+                ev.plan = draw_plan(ev.profile, self.rng, self._steer_side(ev, frame.lane_id[ti]))
+            elif (frame.step - ev.trigger_step) * STEP > self.p.onset_timeout:
+                self._abort(ev)
+                return
+            else:
+                return
+        assert ev.plan is not None
+        t = (frame.step - ev.onset_step) * STEP
+        if ev.driver is None:
+            # From the onset on the target is the driver's: it keeps its speed and lane until
+            # its reaction time has passed, then acts.
+            ev.driver = self._driver(ev, frame, ti, t)
+        if ev.collision_time is None and t < 5.0:
+            self._check_contact(ev, frame, index, t)
+        if frame.step - ev.onset_step == WINDOW_AFTER - 1:
+            self._finish(ev, tracks)
+
+    def _steer_side(self, ev: ActiveEvent, lane_id: str) -> int:
+        """Where the driver can swerve (+1 left, -1 right, 0 nowhere).
+
+        Away from an intruder if there is a lane there, else the other side; for a rear-end
+        the left (overtaking) side first.
+        """
+        prefer = [-ev.side, ev.side] if ev.side else [1, -1]
+        for side in prefer:
+            if self.road.neighbour(lane_id, side) is not None:
+                return side
+        return 0
+
+    def _driver(self, ev: ActiveEvent, frame: Frame, ti: int, t: float) -> EvasiveDriver:
+        lane = frame.lane_id[ti]
+        path = self.road.path_ahead(lane, list(self.api.vehicle.getRoute(ev.target_id)))
+        width = self.road.lanes[lane].width if lane in self.road.lanes else 3.2
+        state = BicycleState(
+            x=float(frame.x[ti]), y=float(frame.y[ti]), heading=float(frame.heading[ti]),
+            speed=float(frame.speed[ti]), accel=min(float(frame.accel[ti]), 0.0),
+        )  # fmt: skip
+        assert ev.plan is not None
+        driver = EvasiveDriver(
+            profile=ev.profile, plan=ev.plan, state=state, path=path, lane_width=width,
+            wheelbase=0.6 * float(frame.length[ti]), onset_in=-t,
+        )  # fmt: skip
+        driver.stopped = ev.collision_time is not None
+        return driver
+
+    def _check_contact(
+        self, ev: ActiveEvent, frame: Frame, index: dict[str, int], t: float
+    ) -> None:
+        ti = index[ev.target_id]
+        near = np.flatnonzero(
+            np.hypot(frame.x - frame.x[ti], frame.y - frame.y[ti])
+            <= 0.5 * (frame.length + frame.length[ti]) + 1.0
+        )
+        near = near[near != ti]
+        if ev.sumo_contact is False:
+            ev.sumo_contact = any(
+                ev.target_id in (c.collider, c.victim) for c in self.sim.collisions
+            )
+        if near.size == 0:
+            return
+        hit = risk.boxes_overlap(_box(frame, ti)[None, :], _box(frame, near))
+        if not hit.any():
+            return
+        rows = near[hit]
+        j = int(rows[np.argmin(np.hypot(frame.x[rows] - frame.x[ti], frame.y[rows] - frame.y[ti]))])
+        vt = frame.speed[ti] * np.array([math.cos(frame.heading[ti]), math.sin(frame.heading[ti])])
+        vp = frame.speed[j] * np.array([math.cos(frame.heading[j]), math.sin(frame.heading[j])])
+        ev.collision_time = round(t, 10)
+        ev.collision_partner = frame.vehicle_id[j]
+        ev.collision_rel_speed = float(np.hypot(*(vt - vp)))
+        # Vehicles in a collision stop where they are and are removed after the window.
+        partner = frame.vehicle_id[j]
+        ev.crashed.update((ev.target_id, partner))
+        self.busy.update(ev.crashed)
+        if ev.driver is not None:
+            ev.driver.stopped = True
+        if partner == ev.hazard.vehicle_id:
+            ev.hazard.stop()
+        else:
+            for other in self.active:  # the partner may be another event's target
+                if other.target_id == partner and other.driver is not None:
+                    other.driver.stopped = True
+                    break
+            else:
+                self.api.vehicle.setSpeedMode(partner, 0)
+                self.api.vehicle.setSpeed(partner, 0.0)
+
+    def _command(self, ev: ActiveEvent) -> None:
+        kin = ev.hazard.step(STEP)
+        if kin is not None:
+            self.sim.kinematics[ev.hazard.vehicle_id] = kin
+        if ev.driver is not None:
+            if ev.collision_time is not None:
+                ev.driver.stopped = True
+            s = ev.driver.step(STEP)
+            length = 2.0 * ev.driver.wheelbase / 1.2
+            move_to(self.api, ev.target_id, s.x, s.y, s.heading, length, s.speed)
+            self.sim.kinematics[ev.target_id] = (s.speed, s.accel, s.yaw_rate)
+        elif ev.collision_time is not None:
+            self.api.vehicle.setSpeedMode(ev.target_id, 0)
+            self.api.vehicle.setSpeed(ev.target_id, 0.0)
+
+    def _finish(self, ev: ActiveEvent, tracks: AtomicParquetWriter) -> None:
+        frames = list(self.buffer)
+        assert frames[WINDOW_BEFORE].step == ev.onset_step and len(frames) == WINDOW
+        rows = window_rows(ev.event_id, frames, ev.target_id, ev.hazard.vehicle_id)
+        tracks.write(rows.columns, sort_by=("frame", "vehicle_id"))
+        label = self._label(frames, ev)
+        assert ev.plan is not None
+        self.event_rows.append({
+            "event_id": ev.event_id, "net": self.net.name, "seed": self.config.seed,
+            "target_id": ev.target_id, "hazard_id": ev.hazard.vehicle_id,
+            "conflict_type": ev.conflict_type,
+            "onset_time": frames[WINDOW_BEFORE].time,
+            "collision": ev.collision_time is not None,
+            "collision_time": ev.collision_time,
+            "collision_partner": ev.collision_partner,
+            "collision_rel_speed": ev.collision_rel_speed,
+            "maneuver": label, "driver_profile": ev.profile.name,
+            "reaction_time": ev.plan.reaction_time if ev.driver is not None else None,
+        })  # fmt: skip
+        s = self.summary
+        s.events += 1
+        _count(s.by_conflict, ev.conflict_type)
+        _count(s.by_collision, collision_bin(ev.collision_time))
+        _count(s.by_maneuver, label)
+        if ev.collision_time is not None:
+            if ev.sumo_contact:
+                s.sumo_agrees += 1
+            else:
+                s.sumo_disagrees += 1
+        self._close(ev)
+
+    def _label(self, frames: list[Frame], ev: ActiveEvent) -> str:
+        after = frames[WINDOW_BEFORE:]
+        accel, xy = [], []
+        for f in after:
+            if ev.target_id in f.vehicle_id:
+                i = f.vehicle_id.index(ev.target_id)
+                accel.append(f.accel[i])
+                xy.append((f.x[i], f.y[i]))
+        if not xy or ev.onset_lane not in self.road.lanes:
+            return "none"
+        path = self.road.path_ahead(ev.onset_lane, None)
+        lateral = np.array([path.project(x, y)[1] for x, y in xy])
+        return maneuver_label(np.array(accel), lateral)
+
+    def _abort(self, ev: ActiveEvent) -> None:
+        self.summary.aborted_hazards += 1
+        self._close(ev)
+
+    def _close(self, ev: ActiveEvent) -> None:
+        """Hand the vehicles back to SUMO (or remove crashed ones) and free the target."""
+        ev.hazard.release()
+        alive = set(self.api.vehicle.getIDList())
+        if ev.target_id in alive and ev.target_id not in ev.crashed:
+            self.api.vehicle.setSpeed(ev.target_id, -1)
+        for vid in ev.crashed:
+            if vid in alive:
+                self.api.vehicle.remove(vid)
+        self.active.remove(ev)
+        self.busy.difference_update({ev.target_id, ev.hazard.vehicle_id, *ev.crashed})
+        slot = self.slots[ev.slot]
+        slot.ready_at = self.sim.time + self.p.cooldown
+        if ev.target_id in ev.crashed:
+            slot.vehicle_id = None
+
+
+def _count(d: dict[str, int], key: str) -> None:
+    d[key] = d.get(key, 0) + 1
+
+
+def table_ii(summary: HazardSummary) -> str:
+    """The Table II-style summary: counts and shares by conflict type, collision time, manoeuvre."""
+    n = max(summary.events, 1)
+
+    def block(title: str, keys: tuple[str, ...], counts: dict[str, int]) -> list[str]:
+        lines = [f"{title:<24}{'events':>8}{'share':>8}"]
+        for k in keys:
+            c = counts.get(k, 0)
+            lines.append(f"  {k:<22}{c:>8}{100 * c / n:>7.1f}%")
+        return lines
+
+    out = block("conflict type", CONFLICT_TYPES, summary.by_conflict)
+    if not summary.merges_possible:
+        out.append("  (merge: this network has no on-ramp, none staged)")
+    out += block("collision time", COLLISION_BINS, summary.by_collision)
+    out += block("maneuver", MANEUVER_NAMES, summary.by_maneuver)
+    return "\n".join(out)
