@@ -56,6 +56,12 @@ def run_command(
         typer.Option(help="Record this many hazard events (else a free-flow recording).", min=1),
     ] = None,
     targets: Annotated[int, typer.Option(help="Target vehicles whose drivers react.", min=1)] = 4,
+    no_hazard_timeout: Annotated[
+        float,
+        typer.Option(
+            help="With --hazards: give up after this many simulated s without one.", min=1.0
+        ),
+    ] = 600.0,
     duration: Annotated[
         float | None,
         typer.Option(
@@ -99,7 +105,9 @@ def run_command(
             fail(str(err))
         console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
     if hazards is not None:
-        _run_hazards(spec, out_dir, hazards, targets, duration, seed, scale, backend, gui)
+        _run_hazards(
+            spec, out_dir, hazards, targets, duration, seed, scale, backend, gui, no_hazard_timeout
+        )
         return
     duration = 600.0 if duration is None else duration
     config = RunConfig(
@@ -145,13 +153,18 @@ def _run_hazards(
     scale: float,
     backend: str,
     gui: bool,
+    no_hazard_timeout: float,
 ) -> None:
+    from dataclasses import replace
+
+    from cosim.hazards import HazardParams
     from cosim.scenario import HazardRunConfig, HazardRunner, table_ii
 
     config = HazardRunConfig(
         hazards=hazards,
         targets=targets,
         max_time=duration or 0.0,
+        hazard=replace(HazardParams(), no_hazard_timeout=no_hazard_timeout),
         seed=seed,
         scale=scale,
         backend="traci" if gui else backend,  # type: ignore[arg-type]

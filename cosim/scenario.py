@@ -144,6 +144,7 @@ class TargetSlot:
     ready_at: float = 0.0
     wanted: str | None = None  # conflict type to stage next
     wanted_since: float = 0.0
+    seen_since: int | None = None  # first step it was seen as a target
 
 
 def _states(frame: Frame, rows: np.ndarray) -> risk.VehicleStates:
@@ -262,18 +263,18 @@ class HazardRunner:
         self._maintain_targets(frame, index)
         for ev in list(self.active):
             self._update_event(ev, frame, index, tracks)
-        # A window needs 5 s of history before its onset.
-        if self.summary.steps % self.p.search_every == 0 and frame.step >= WINDOW_BEFORE:
+        if self.summary.steps % self.p.search_every == 0:
             for slot_i, slot in enumerate(self.slots):
                 vid = slot.vehicle_id
-                if (
-                    vid is None
-                    or vid in self.busy
-                    or frame.time < slot.ready_at
-                    or vid not in index
-                ):
+                if vid is None or vid in self.busy or frame.time < slot.ready_at:
                     continue
-                self._try_trigger(slot_i, slot, frame, index)
+                if vid not in index:
+                    continue
+                if slot.seen_since is None:
+                    slot.seen_since = frame.step
+                # A window needs the target's 5 s of history before the onset.
+                if frame.step - slot.seen_since >= WINDOW_BEFORE:
+                    self._try_trigger(slot_i, slot, frame, index)
         for ev in self.active:
             self._command(ev)
 
@@ -305,7 +306,7 @@ class HazardRunner:
             else:
                 pick = rows[int(self.rng.integers(len(rows)))]
             slot.vehicle_id = frame.vehicle_id[pick]
-            slot.ready_at = frame.time + 5.0  # let it settle before its first hazard
+            slot.seen_since = frame.step
             slot.wanted = None
             targets.add(slot.vehicle_id)
             self.api.vehicle.setColor(slot.vehicle_id, (220, 30, 30, 255))
@@ -554,6 +555,7 @@ class HazardRunner:
         slot.ready_at = self.sim.time + self.p.cooldown
         if ev.target_id in ev.crashed:
             slot.vehicle_id = None
+            slot.seen_since = None
 
 
 def _count(d: dict[str, int], key: str) -> None:
