@@ -548,7 +548,7 @@ class HazardRunner:
             self.api.vehicle.setSpeed(ev.target_id, -1)
         for vid in ev.crashed:
             if vid in alive:
-                self.api.vehicle.remove(vid)
+                self.sim.remove_vehicle(vid)
         self.active.remove(ev)
         self.busy.difference_update({ev.target_id, ev.hazard.vehicle_id, *ev.crashed})
         slot = self.slots[ev.slot]

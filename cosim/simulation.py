@@ -209,6 +209,15 @@ class Simulation:
         """Current simulation time (s)."""
         return self._time
 
+    def remove_vehicle(self, vehicle_id: str) -> None:
+        """Take a vehicle off the network (e.g. after a collision).
+
+        Its subscription goes first: libsumo fails the next step on a subscription to a vehicle
+        removed by TraCI.
+        """
+        self.api.vehicle.unsubscribe(vehicle_id)
+        self.api.vehicle.remove(vehicle_id)
+
     # -- stepping ----------------------------------------------------------------------------
     def step(self) -> Frame:
         """Advance one step (0.05 s) and return every vehicle's state after it."""
