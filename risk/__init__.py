@@ -1,1 +1,36 @@
-"""Driver-centred risk quantification (the paper's Section IV). Pure numerics."""
+"""Driver-centred risk quantification (the paper's Section IV, `shared/spec/risk.md`).
+
+Pure numpy; knows nothing of SUMO. Frames: world = metres, heading in radians (0 = +x,
+counter-clockwise); target frame = origin at the target's centre, x forward, y left.
+"""
+
+from risk.field import drf
+from risk.geometry import FirstContact, boxes_overlap, first_contact
+from risk.pairwise import (
+    PairwiseRisk,
+    RiskFeatures,
+    collision_cost,
+    features_from_risk,
+    pairwise_risk,
+    risk_features,
+)
+from risk.params import DEFAULT_RISK_PARAMS, VCLASS_MASSES, RiskParams, mass_of_vclass
+from risk.states import VehicleStates
+
+__all__ = [
+    "DEFAULT_RISK_PARAMS",
+    "VCLASS_MASSES",
+    "FirstContact",
+    "PairwiseRisk",
+    "RiskFeatures",
+    "RiskParams",
+    "VehicleStates",
+    "boxes_overlap",
+    "collision_cost",
+    "drf",
+    "features_from_risk",
+    "first_contact",
+    "mass_of_vclass",
+    "pairwise_risk",
+    "risk_features",
+]

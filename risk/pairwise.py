@@ -1,0 +1,504 @@
+"""Collision cost and comprehensive risk of a target against obstacles (spec sections 2 and 3).
+
+For every obstacle i and frame: p_i, the largest DRF of the target over 9 sample points of
+the obstacle's footprint (centre, 4 corners, 4 edge midpoints; 1 where the footprints
+overlap); cost_i, the weighted impact energy; R_i = min(999, p_i cost_i) (999 on overlap);
+and per frame the target's total R_0 = min(999, sum_i R_i).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any, TypeVar, cast
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from risk._checks import BoolArray, FloatArray, IntArray, broadcast, finite_array, require
+from risk.field import arc_coordinates, arc_parameters, field_over_peak, profile_span_inverse
+from risk.geometry import separating_axes_overlap
+from risk.params import DEFAULT_RISK_PARAMS, RiskParams
+from risk.states import VehicleStates
+
+# Centre-distance pre-filter of the overlap test: boxes can only touch within the sum of their
+# half-diagonals. The relative slack keeps exactly touching corners in despite rounding.
+_NEAR_SLACK = 1e-9
+
+
+@dataclass(frozen=True)
+class PairwiseRisk:
+    """Risk of a target against each obstacle, per frame.
+
+    Attributes:
+        p: collision probability p_i in [0, 1], `(..., N, T)`.
+        cost: collision cost cost_i (dimensionless score; 99 for a standing obstacle with no
+            closing motion), `(..., N, T)`.
+        R: comprehensive risk R_i in [0, 999], `(..., N, T)`.
+        R_0: the target's total risk in [0, 999], `(..., T)`.
+        overlap: whether the footprints overlap (touching included), `(..., N, T)`.
+    """
+
+    p: FloatArray
+    cost: FloatArray
+    R: FloatArray
+    R_0: FloatArray
+    overlap: BoolArray
+
+
+@dataclass(frozen=True)
+class RiskFeatures:
+    """The predictor's risk input channels (spec section 3), each normalised by 999.
+
+    Attributes:
+        agents: per agent and frame (p_i, cost_i / 999, R_i / 999), `(..., N, T, 3)`. The cost
+            channel is not capped: a heavy, fast obstacle scores above 1.
+        target: per frame (max_i p_i, cost_j / 999, R_0 / 999), `(..., T, 3)`, where j is the
+            agent with the largest R_i; among agents tied at the largest R_i, the largest cost;
+            0 where no agent has R_i > 0 (no agent poses a risk) or there are no agents.
+    """
+
+    agents: FloatArray
+    target: FloatArray
+
+
+def collision_cost(
+    mass: ArrayLike,
+    speed: ArrayLike,
+    closing_speed: ArrayLike,
+    params: RiskParams = DEFAULT_RISK_PARAMS,
+) -> FloatArray:
+    """cost_i = w_b E_b + w_a E_a + w_r E_r, with the energies in kJ.
+
+    Args:
+        mass: obstacle mass m_i (kg), > 0.
+        speed: obstacle absolute speed v_i (m/s), >= 0; E_a = m_i v_i^2 / 2000.
+        closing_speed: closing speed c_i (m/s), >= 0; E_r = m_i c_i^2 / 2000.
+        params: the constants.
+
+    Returns:
+        The cost, float64 of the broadcast shape (not capped).
+
+    Raises:
+        ValueError: NaN or infinite input, out-of-range values, or shapes that do not broadcast.
+    """
+    names = ("mass", "speed", "closing_speed")
+    m, v, c = broadcast(
+        names,
+        *(finite_array(n, a) for n, a in zip(names, (mass, speed, closing_speed), strict=True)),
+    )
+    require("mass", m, m > 0.0, "> 0 kg")
+    require("speed", v, v >= 0.0, ">= 0 m/s")
+    require("closing_speed", c, c >= 0.0, ">= 0 m/s")
+    return _cost(m, v * v, np.broadcast_to(c * c, m.shape).copy(), params)
+
+
+def _cost(mass: FloatArray, speed2: FloatArray, closing2: FloatArray, p: RiskParams) -> FloatArray:
+    """w_b E_b + w_a E_a + w_r E_r from m (kg), v^2 and c^2 (m^2/s^2); consumes `closing2`.
+
+    E_a = m v^2 / 2 / 1000 and E_r = m c^2 / 2 / 1000 (kJ), computed as
+    w_b E_b + m (w_a v^2 + w_r c^2) / 2000.
+    """
+    closing2 *= p.w_r
+    closing2 += p.w_a * speed2
+    closing2 *= mass / 2000.0
+    closing2 += p.w_b * p.E_b
+    return closing2
+
+
+def unit_vector(angle: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(cos, sin) of `angle` (rad) from the half-angle tangent u = tan(angle / 2).
+
+    cos = 2 / (1 + u^2) - 1 and sin = 2u / (1 + u^2) agree with np.cos and np.sin to within
+    3e-16 and are exact at 0; numpy's tan is vectorised and its cos and sin are not, so this
+    is several times faster on obstacle-frame arrays.
+    """
+    u = np.multiply(angle, 0.5)
+    np.tan(u, out=u)
+    two_over = np.square(u)
+    two_over += 1.0
+    np.divide(2.0, two_over, out=two_over)
+    u *= two_over
+    two_over -= 1.0
+    return two_over, u
+
+
+ArrayT = TypeVar("ArrayT", bound=np.ndarray[Any, Any])
+
+
+def _compact(a: ArrayT) -> ArrayT:
+    """`a` with its broadcast (zero-stride) axes cut to length 1: the same values, less work."""
+    index = tuple(
+        slice(0, 1) if stride == 0 and n > 1 else slice(None)
+        for stride, n in zip(a.strides, a.shape, strict=True)
+    )
+    return cast(ArrayT, a[index])
+
+
+def _to_blocks(a: ArrayT, shape: tuple[int, ...], n_batch: int) -> ArrayT:
+    """`a` broadcast to `shape` = (..., N, T), as a `(B, N, T)` array.
+
+    Axes along which `a` is constant keep length 1; a view wherever the broadcast allows.
+    """
+    c = _compact(np.broadcast_to(a, shape))
+    if all(n == 1 for n in c.shape[:-2]):
+        return c.reshape(1, *c.shape[-2:])  # type: ignore[return-value]
+    full = np.broadcast_to(c, (*shape[:-2], *c.shape[-2:]))
+    return full.reshape(n_batch, *c.shape[-2:])  # type: ignore[return-value]
+
+
+def _part(a: ArrayT, index: tuple[slice, slice, slice]) -> ArrayT:
+    """The block `index` of a `(B, N, T)` array, keeping its length-1 (constant) axes whole."""
+    return cast(
+        ArrayT, a[tuple(s if n > 1 else slice(None) for s, n in zip(index, a.shape, strict=True))]
+    )
+
+
+class _TargetFrames:
+    """Per-frame quantities of the target as `(B, 1, T)` arrays (B = 1 if shared)."""
+
+    def __init__(self, target: VehicleStates, shape: tuple[int, ...], p: RiskParams) -> None:
+        n_batch = int(np.prod(shape[:-2], dtype=np.int64))
+        full = (*shape[:-2], 1, shape[-1])
+
+        def per_frame(a: FloatArray) -> FloatArray:
+            blocks = _to_blocks(a.reshape(*a.shape[:-1], 1, a.shape[-1]), full, n_batch)
+            return np.ascontiguousarray(np.broadcast_to(blocks, (blocks.shape[0], 1, shape[-1])))
+
+        self.x, self.y = per_frame(target.x), per_frame(target.y)
+        self.heading = per_frame(target.heading)
+        self.cos, self.sin = np.cos(self.heading), np.sin(self.heading)
+        self.speed = per_frame(target.speed)
+        self.k, self.s_max = arc_parameters(self.speed, per_frame(target.yaw_rate), p)
+        self.inv_k = np.divide(1.0, self.k, out=np.zeros_like(self.k), where=self.k != 0.0)
+        self.inv_span = profile_span_inverse(self.s_max, p)
+        self.straight = self.k == 0.0
+        # The field is zero outside the sector 0 <= s < s_max: where x < 0, and beyond the
+        # line through the arc's centre at the angle |k| s_max (for k = 0, beyond x = s_max).
+        # A point (x, y) of the target frame is beyond it where x nx + y ny > off.
+        sweep = np.abs(self.k) * self.s_max
+        self.nx = np.cos(sweep)
+        self.ny = np.sign(self.k) * np.sin(sweep)
+        self.off = np.divide(
+            np.sin(sweep), np.abs(self.k), out=self.s_max.copy(), where=~self.straight
+        )
+        self.arc_rows = (self.s_max, self.inv_span, self.k, self.inv_k)
+        self.length, self.width = per_frame(target.length), per_frame(target.width)
+        self.reach = 0.5 * np.sqrt(self.length**2 + self.width**2)
+
+
+# Obstacle-frames per block, and candidate obstacle-frames per batch of sample points: big
+# enough that numpy's per-call overhead (a microsecond or more) is small, small enough that
+# the temporaries stay in the cache.
+_BLOCK = 32768
+_POINTS_BLOCK = 4096
+
+
+class _Workspace(threading.local):
+    """Scratch arrays for 9 sample points of up to _POINTS_BLOCK obstacle-frames.
+
+    One per thread, kept between calls: fresh arrays of this size would be page-faulted in
+    on every call.
+    """
+
+    def __init__(self) -> None:
+        n = 9 * _POINTS_BLOCK
+        self.x, self.y, self.scratch = np.empty(n), np.empty(n), np.empty(n)
+        self.ahead = np.empty(n, dtype=np.bool_)
+
+    def points(self, m: int) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        """Views `(9, m)` of the scratch arrays."""
+        n = 9 * m
+        return (
+            self.x[:n].reshape(9, m),
+            self.y[:n].reshape(9, m),
+            self.scratch[:n].reshape(9, m),
+            self.ahead[:n].reshape(9, m),
+        )
+
+
+_WORKSPACE = _Workspace()
+
+
+def _largest_field_over_peak(
+    footprint: FloatArray, arc: FloatArray, n_straight: int, params: RiskParams
+) -> FloatArray:
+    """Largest DRF / A over the 9 footprint sample points of m obstacle-frames, `(m,)`.
+
+    Args:
+        footprint: `(6, m)`: centre x, y in the target frame (m), unit vector (cos, sin) of
+            the obstacle's heading in that frame, half length and half width (m).
+        arc: `(4, m)`: s_max (m), 1 / (s_max - s_min) (1/m), k and 1 / k (1/m) of the target.
+        n_straight: the first `n_straight` obstacle-frames have a straight-driving target
+            (k = 0); the others a curving one.
+        params: the constants.
+    """
+    m = footprint.shape[1]
+    px, py, scratch, ahead = _WORKSPACE.points(m)
+    x, y, c, s, hl, hw = footprint
+    half_length = (hl * c, hl * s)
+    half_width = (np.negative(hw * s), hw * c)
+    for pts, mid, lo, wi in zip((px, py), (x, y), half_length, half_width, strict=True):
+        pts[0] = mid
+        np.add(mid, lo, out=pts[1])
+        np.subtract(mid, lo, out=pts[2])
+        np.add(mid, wi, out=pts[3])
+        np.subtract(mid, wi, out=pts[4])
+        np.add(pts[1], wi, out=pts[5])
+        np.subtract(pts[1], wi, out=pts[6])
+        np.add(pts[2], wi, out=pts[7])
+        np.subtract(pts[2], wi, out=pts[8])
+    if n_straight < m:
+        curved = slice(n_straight, None)
+        arc_coordinates(
+            px[:, curved], py[:, curved], arc[2, curved], arc[3, curved], scratch[:, curved]
+        )
+    field = field_over_peak(px, py, arc[0], arc[1], params, scratch, ahead)
+    result: FloatArray = field.max(axis=0)
+    return result
+
+
+def _risk_block(
+    tg: _TargetFrames,
+    index: tuple[slice, slice, slice],
+    obstacles: tuple[FloatArray, ...],
+    mask: BoolArray | None,
+    params: RiskParams,
+) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+    """p, cost, R and overlap of one block of obstacle-frames, each of the block's shape."""
+    ox, oy, oh, ov, ol, ow, om = (_part(a, index) for a in obstacles)
+    b, _, t = index
+    per_frame = (b, slice(None), t)
+    tx, ty, th = _part(tg.x, per_frame), _part(tg.y, per_frame), _part(tg.heading, per_frame)
+    ct, st, tv = _part(tg.cos, per_frame), _part(tg.sin, per_frame), _part(tg.speed, per_frame)
+    shape = np.broadcast_shapes(ox.shape, oy.shape, oh.shape, ov.shape, tx.shape)
+    # The footprint in the target frame, one row each: centre (x, y), heading (c_rel, s_rel),
+    # half length, half width.
+    footprint = np.empty((6, *shape))
+    x, y, c_rel, s_rel, half_length, half_width = footprint
+    dx = ox - tx
+    dy = oy - ty
+    np.multiply(dx, ct, out=x)
+    x += dy * st
+    np.multiply(dy, ct, out=y)
+    y -= dx * st
+    c_rel[...], s_rel[...] = unit_vector(oh - th)
+    np.multiply(ol, 0.5, out=half_length)
+    np.multiply(ow, 0.5, out=half_width)
+    rho = 0.5 * np.sqrt(ol * ol + ow * ow)
+    # Only footprints reaching into the sector can have p > 0; every other p is exactly 0.
+    reaches = x >= -rho
+    beyond = x * _part(tg.nx, per_frame)
+    beyond += y * _part(tg.ny, per_frame)
+    beyond -= _part(tg.off, per_frame)
+    reaches &= beyond <= rho
+    dist2 = x * x
+    dist2 += y * y
+    # Footprints can only touch within the sum of their bounding radii.
+    near = dist2 <= (float(_part(tg.reach, per_frame).max()) + rho) ** 2 * (1.0 + _NEAR_SLACK)
+    if mask is not None:
+        reaches &= mask
+        near &= mask
+
+    n_per_frame = tx.shape[0] * shape[2]
+    per_frame_rows = np.stack([_part(a, per_frame).reshape(-1) for a in tg.arc_rows])
+    flat_footprint = footprint.reshape(6, -1)
+
+    def frame_of(idx: IntArray) -> IntArray:
+        # Flat index into the block -> flat index into its (bb, 1, tb) per-frame arrays.
+        frame: IntArray = idx % shape[2]
+        if n_per_frame > shape[2]:
+            frame += (idx // (shape[1] * shape[2])) * shape[2]
+        return frame
+
+    p = np.zeros(shape)
+    flat_p = p.reshape(-1)
+    straight = _part(tg.straight, per_frame)
+    idx_straight = np.flatnonzero(reaches & straight)
+    idx = np.concatenate([idx_straight, np.flatnonzero(reaches & ~straight)])
+    for j in range(0, idx.size, _POINTS_BLOCK):
+        sub = idx[j : j + _POINTS_BLOCK]
+        flat_p[sub] = _largest_field_over_peak(
+            np.take(flat_footprint, sub, axis=1),
+            np.take(per_frame_rows, frame_of(sub), axis=1),
+            min(max(idx_straight.size - j, 0), sub.size),
+            params,
+        )
+    np.maximum(p, 0.0, out=p)
+    if params.A != 1.0:
+        p *= params.A
+
+    overlap = np.zeros(shape, dtype=np.bool_)
+    idx = np.flatnonzero(near)
+    if idx.size:
+        frame = frame_of(idx)
+        fx, fy, fc, fs, fl, fw = np.take(flat_footprint, idx, axis=1)
+        touching = separating_axes_overlap(
+            fx,
+            fy,
+            1.0,
+            0.0,
+            np.take(_part(tg.length, per_frame).reshape(-1), frame),
+            np.take(_part(tg.width, per_frame).reshape(-1), frame),
+            fc,
+            fs,
+            2.0 * fl,
+            2.0 * fw,
+        )
+        if touching.any():
+            overlap.reshape(-1)[idx] = touching
+            p[overlap] = 1.0
+
+    # Closing speed c_i = max(0, -(v_obstacle - v_target) . u), u the unit vector from the
+    # target's centre to the obstacle's; in the target frame v_target = (v, 0). The numerator
+    # is 0 where the centres coincide, so the floor on dist2 makes c_i = 0 there.
+    closing2 = ov * c_rel
+    np.subtract(tv, closing2, out=closing2)
+    closing2 *= x
+    s_rel *= ov
+    s_rel *= y
+    closing2 -= s_rel
+    np.maximum(closing2, 0.0, out=closing2)
+    closing2 *= closing2
+    np.maximum(dist2, np.finfo(np.float64).tiny, out=dist2)
+    closing2 /= dist2
+    cost = _cost(om, ov * ov, closing2, params)
+    if mask is not None:
+        cost *= mask
+    risk = p * cost
+    np.minimum(risk, params.risk_cap, out=risk)
+    risk[overlap] = params.risk_cap
+    return p, cost, risk, overlap
+
+
+def pairwise_risk(
+    target: VehicleStates,
+    obstacles: VehicleStates,
+    params: RiskParams = DEFAULT_RISK_PARAMS,
+    valid: ArrayLike | None = None,
+) -> PairwiseRisk:
+    """p_i, cost_i and R_i of each obstacle, and R_0, per frame.
+
+    Args:
+        target: the target vehicle, shape `(..., T)` (e.g. `(T,)`, or `(B, T)` for B targets).
+        obstacles: the other agents, shape `(..., N, T)`, broadcasting against the target's
+            `(..., 1, T)`. Must not include the target itself (it would overlap itself).
+        params: the constants.
+        valid: optional boolean mask `(..., N, T)`: False marks an agent absent in that frame
+            (its states are then ignored, but must still be valid numbers); it gets p = cost =
+            R = 0 and no overlap.
+
+    Returns:
+        `PairwiseRisk` with `(..., N, T)` fields and R_0 `(..., T)`. With no obstacles
+        (N = 0) everything is empty and R_0 is 0.
+
+    Raises:
+        ValueError: the target has no frame axis, the obstacles no obstacle axis, `valid` is
+            not boolean, or the shapes do not broadcast.
+    """
+    if len(target.shape) < 1:
+        raise ValueError("target must have a frame axis: shape (..., T)")
+    if len(obstacles.shape) < 2:
+        raise ValueError("obstacles must have an obstacle and a frame axis: shape (..., N, T)")
+    t_shape = (*target.shape[:-1], 1, target.shape[-1])
+    try:
+        shape = np.broadcast_shapes(t_shape, obstacles.shape)
+    except ValueError:
+        raise ValueError(
+            f"target {target.shape} (as {t_shape}) and obstacles {obstacles.shape} do not broadcast"
+        ) from None
+    n_obs, n_frames = shape[-2], shape[-1]
+    n_batch = int(np.prod(shape[:-2], dtype=np.int64))
+    flat = (n_batch, n_obs, n_frames)
+
+    mask: BoolArray | None = None
+    if valid is not None:
+        given = np.asarray(valid)
+        if given.dtype != np.bool_:
+            raise ValueError(f"valid must be a boolean array, got dtype {given.dtype}")
+        try:
+            mask = _to_blocks(given, shape, n_batch)
+        except ValueError:
+            raise ValueError(f"valid {given.shape} does not broadcast to {shape}") from None
+
+    p = np.zeros(flat)
+    cost = np.zeros(flat)
+    risk = np.zeros(flat)
+    overlap = np.zeros(flat, dtype=np.bool_)
+    if p.size:
+        tg = _TargetFrames(target, shape, params)
+        fields = (
+            obstacles.x,
+            obstacles.y,
+            obstacles.heading,
+            obstacles.speed,
+            obstacles.length,
+            obstacles.width,
+            obstacles.mass,
+        )
+        obs = tuple(_to_blocks(a, shape, n_batch) for a in fields)
+        # Blocks of (batch, obstacle, frame) ranges of about _BLOCK obstacle-frames.
+        t_step = min(n_frames, _BLOCK)
+        n_step = max(1, min(n_obs, _BLOCK // t_step))
+        b_step = max(1, _BLOCK // (t_step * n_step))
+        for b0 in range(0, n_batch, b_step):
+            for n0 in range(0, n_obs, n_step):
+                for t0 in range(0, n_frames, t_step):
+                    index = (
+                        slice(b0, b0 + b_step),
+                        slice(n0, n0 + n_step),
+                        slice(t0, t0 + t_step),
+                    )
+                    block = _risk_block(
+                        tg, index, obs, None if mask is None else _part(mask, index), params
+                    )
+                    for out, value in zip((p, cost, risk, overlap), block, strict=True):
+                        out[index] = value
+    total = np.minimum(risk.sum(axis=1), params.risk_cap)
+    return PairwiseRisk(
+        p=p.reshape(shape),
+        cost=cost.reshape(shape),
+        R=risk.reshape(shape),
+        R_0=total.reshape((*shape[:-2], n_frames)),
+        overlap=overlap.reshape(shape),
+    )
+
+
+def features_from_risk(
+    risk: PairwiseRisk, params: RiskParams = DEFAULT_RISK_PARAMS
+) -> RiskFeatures:
+    """The predictor's risk channels (see `RiskFeatures`) from an evaluated `PairwiseRisk`."""
+    cap = params.risk_cap
+    agents = np.stack([risk.p, risk.cost / cap, risk.R / cap], axis=-1)
+    frames = risk.R_0.shape
+    if risk.R.shape[-2] == 0:
+        top_p = np.zeros(frames)
+        top_cost = np.zeros(frames)
+    else:
+        top_p = risk.p.max(axis=-2)
+        r_i = risk.R
+        top_r = r_i.max(axis=-2, keepdims=True)
+        tied = (r_i == top_r) & (top_r > 0.0)
+        top_cost = np.where(tied, risk.cost, 0.0).max(axis=-2)
+    target = np.stack([top_p, top_cost / cap, risk.R_0 / cap], axis=-1)
+    return RiskFeatures(agents=agents, target=target)
+
+
+def risk_features(
+    target: VehicleStates,
+    obstacles: VehicleStates,
+    params: RiskParams = DEFAULT_RISK_PARAMS,
+    valid: ArrayLike | None = None,
+) -> RiskFeatures:
+    """The predictor's risk input channels (spec section 3) of a target and its agents.
+
+    Args:
+        target: the target vehicle, `(..., T)`.
+        obstacles: the other agents, `(..., N, T)`.
+        params: the constants.
+        valid: optional mask `(..., N, T)` of present agents (see `pairwise_risk`).
+
+    Returns:
+        `RiskFeatures`: agents `(..., N, T, 3)`, target `(..., T, 3)`.
+    """
+    return features_from_risk(pairwise_risk(target, obstacles, params, valid), params)
