@@ -59,6 +59,8 @@ class HazardParams:
         rear_end_gap: (min, max) bumper gap (m) to the leader for a rear-end.
         cut_in_gap: (min, max) longitudinal gap (m) from the target's front to the intruder's
             rear for a cut-in or a merge.
+        cut_in_min_speed_ratio: an intruder slower than this fraction of the target's speed
+            is not a cut-in but an obstacle; it is not chosen.
         rear_end_decel: the leader's braking (m/s^2).
         rear_end_jerk: how fast that braking builds up (m/s^3).
         rear_end_brake_time: how long the leader brakes (s), then holds its speed.
@@ -80,6 +82,7 @@ class HazardParams:
     )
     rear_end_gap: tuple[float, float] = (4.0, 40.0)
     cut_in_gap: tuple[float, float] = (1.0, 22.0)
+    cut_in_min_speed_ratio: float = 0.7
     rear_end_decel: Gauss = Gauss(6.5, 1.5, 3.5, 9.5)
     rear_end_jerk: float = 20.0
     rear_end_brake_time: Gauss = Gauss(2.5, 0.8, 1.0, 5.0)
@@ -128,9 +131,12 @@ def find_candidates(
     if leader and leader[0] and p.rear_end_gap[0] <= leader[1] <= p.rear_end_gap[1]:
         out.append(Candidate(leader[0], "rear_end", float(leader[1]), 0))
     # getNeighbors mode bits: 1 = left (else right), 2 = leaders (else followers).
+    min_speed = p.cut_in_min_speed_ratio * float(api.vehicle.getSpeed(target))
     for mode, side in ((3, 1), (2, -1)):
         for vid, dist in api.vehicle.getNeighbors(target, mode):
             if not p.cut_in_gap[0] <= dist <= p.cut_in_gap[1]:
+                continue
+            if float(api.vehicle.getSpeed(vid)) < min_speed:
                 continue
             lane = api.vehicle.getLaneID(vid)
             kind = "merge" if lane in merge_from else "cut_in"
@@ -239,9 +245,14 @@ class LaneIntrusion(Hazard):
         self.t = 0.0
         self.accel = 0.0
         self.heading = heading
+        self.stopped = False
+        self.x, self.y = x, y
 
     def step(self, dt: float) -> tuple[float, float, float] | None:
         """Advance along the target's lane, closing the lateral offset to 0."""
+        if self.stopped:
+            move_to(self.api, self.vehicle_id, self.x, self.y, self.heading, self.length, 0.0)
+            return 0.0, 0.0, 0.0
         self.t += dt
         tau = min(self.t / self.duration, 1.0)
         d = self.d0 * (1.0 - (10 * tau**3 - 15 * tau**4 + 6 * tau**5))
@@ -260,12 +271,13 @@ class LaneIntrusion(Hazard):
         heading = road_heading + math.atan2(d_dot, max(self.speed, 0.5))
         yaw_rate = math.remainder(heading - self.heading, 2 * math.pi) / dt
         self.heading = heading
+        self.x, self.y = x, y
         move_to(self.api, self.vehicle_id, x, y, heading, self.length, self.speed)
         return self.speed, self.accel, yaw_rate
 
     def stop(self) -> None:
-        """After a collision: stand still where it is."""
-        self.decel, self.accel, self.speed = 0.0, 0.0, 0.0
+        """After a collision: stand still where it is, as it is."""
+        self.stopped = True
 
 
 def move_to(
