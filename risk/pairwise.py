@@ -158,12 +158,18 @@ class _TargetFrames:
     """Per-frame quantities of the target as `(B, 1, T)` arrays (B = 1 if shared)."""
 
     def __init__(self, target: VehicleStates, shape: tuple[int, ...], p: RiskParams) -> None:
-        n_batch = int(np.prod(shape[:-2], dtype=np.int64))
-        full = (*shape[:-2], 1, shape[-1])
+        shared = all(n == 1 for n in target.shape[:-1])
+        lead, n_frames = shape[:-2], shape[-1]
+        n_batch = 1 if shared else int(np.prod(lead, dtype=np.int64))
 
         def per_frame(a: FloatArray) -> FloatArray:
-            blocks = _to_blocks(a.reshape(*a.shape[:-1], 1, a.shape[-1]), full, n_batch)
-            return np.ascontiguousarray(np.broadcast_to(blocks, (blocks.shape[0], 1, shape[-1])))
+            if shared:
+                blocks = np.broadcast_to(a.reshape(1, 1, a.shape[-1]), (1, 1, n_frames))
+            else:
+                with_axis = a.reshape(*a.shape[:-1], 1, a.shape[-1])
+                full = np.broadcast_to(with_axis, (*lead, 1, n_frames))
+                blocks = full.reshape(n_batch, 1, n_frames)
+            return np.ascontiguousarray(blocks)
 
         self.x, self.y = per_frame(target.x), per_frame(target.y)
         self.heading = per_frame(target.heading)
