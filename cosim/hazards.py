@@ -162,6 +162,7 @@ class Hazard:
         self.released = False
         self._speed_mode = int(api.vehicle.getSpeedMode(vehicle_id))
         self._lc_mode = int(api.vehicle.getLaneChangeMode(vehicle_id))
+        self._route = remaining_route(api, vehicle_id)
         api.vehicle.setSpeedMode(vehicle_id, SPEED_MODE_UNSAFE)
         api.vehicle.setLaneChangeMode(vehicle_id, LANE_CHANGE_MODE_NONE)
 
@@ -183,6 +184,7 @@ class Hazard:
             self.api.vehicle.setSpeed(self.vehicle_id, -1)
             self.api.vehicle.setSpeedMode(self.vehicle_id, self._speed_mode)
             self.api.vehicle.setLaneChangeMode(self.vehicle_id, self._lc_mode)
+            restore_route(self.api, self.vehicle_id, self._route)
 
 
 class RearEndHazard(Hazard):
@@ -285,12 +287,31 @@ def move_to(
 ) -> None:
     """Place a vehicle's footprint centre at (x, y) with `heading` (rad) for the next step.
 
-    `moveToXY` takes the front bumper and navigational degrees; keepRoute=1 keeps it on its
-    route's edges but at the exact position, off the lane centre if need be. Its previous speed
-    is set so SUMO's followers and the hand-back see the model's speed.
+    `moveToXY` takes the front bumper and navigational degrees. keepRoute=2 places it at the
+    exact position, off the lane centre if need be, mapped to the nearest lane: keepRoute=1
+    (route edges only) costs ~10 ms a call on a ring whose routes repeat hundreds of edges,
+    against ~1 ms. The route this may cut is restored by `restore_route`. Its previous speed is
+    set so SUMO's followers and the hand-back see the model's speed.
     """
     fx = x + 0.5 * length * math.cos(heading)
     fy = y + 0.5 * length * math.sin(heading)
     angle = (90.0 - math.degrees(heading)) % 360.0
-    api.vehicle.moveToXY(vid, "", -1, fx, fy, angle, 1)
+    api.vehicle.moveToXY(vid, "", -1, fx, fy, angle, 2)
     api.vehicle.setPreviousSpeed(vid, speed)
+
+
+def remaining_route(api: Any, vid: str) -> list[str]:
+    """The edges a vehicle still has to drive, its current one first."""
+    route = list(api.vehicle.getRoute(vid))
+    return route[int(api.vehicle.getRouteIndex(vid)) :]
+
+
+def restore_route(api: Any, vid: str, remaining: list[str]) -> None:
+    """After `moveToXY` control: put back the rest of the route the vehicle had.
+
+    If it now stands on an edge of that route, the route continues from there; if it was
+    mapped elsewhere (a junction, a ramp), SUMO keeps the route it has.
+    """
+    edge = api.vehicle.getRoadID(vid)
+    if edge in remaining:
+        api.vehicle.setRoute(vid, remaining[remaining.index(edge) :])

@@ -46,6 +46,8 @@ from cosim.hazards import (
     find_candidates,
     merge_lanes,
     move_to,
+    remaining_route,
+    restore_route,
 )
 from cosim.lanes import lanes_table
 from cosim.nets import NetSpec
@@ -134,6 +136,7 @@ class ActiveEvent:
     collision_rel_speed: float | None = None
     sumo_contact: bool = False
     crashed: set[str] = field(default_factory=set)
+    target_route: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -401,6 +404,7 @@ class HazardRunner:
             # From the onset on the target is the driver's: it keeps its speed and lane until
             # its reaction time has passed, then acts.
             ev.driver = self._driver(ev, frame, ti, t)
+            ev.target_route = remaining_route(self.api, ev.target_id)
         if ev.collision_time is None and t < 5.0:
             self._check_contact(ev, frame, index, t)
         if frame.step - ev.onset_step == WINDOW_AFTER - 1:
@@ -546,6 +550,8 @@ class HazardRunner:
         alive = set(self.api.vehicle.getIDList())
         if ev.target_id in alive and ev.target_id not in ev.crashed:
             self.api.vehicle.setSpeed(ev.target_id, -1)
+            if ev.target_route:
+                restore_route(self.api, ev.target_id, ev.target_route)
         for vid in ev.crashed:
             if vid in alive:
                 self.sim.remove_vehicle(vid)
