@@ -7,13 +7,16 @@ length along the path, t the lateral offset. The field is a Gaussian ridge along
 
     DRF(s, t) = a(s) * exp(-t^2 / (2 sigma(s)^2)),   zero behind (s < 0) and beyond s_max.
 
-The private kernels below are the single implementation; `drf` and `risk.pairwise_risk` both
-call them.
+The two kernels below (straight and curved target) are the single implementation: `drf` and
+`risk.pairwise_risk` both call them. They run on every footprint sample point, so they work
+in place on caller-provided arrays, and the curved one works in angle units (see
+`CurvedArcs`), which is the spec's formula rearranged, not changed.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -25,9 +28,10 @@ _SQRT2 = math.sqrt(2.0)
 # a(s) divides by s_max - s_min; an arc so tight that its capped reach is within s_min has a
 # step profile (a = A on [0, s_max)), which this floor on the denominator reproduces.
 _MIN_PROFILE_SPAN = 1e-9
+# numpy's exp leaves its vectorised path, 20 to 100 times slower, for arguments below about
+# -708, so the Gaussian's exponent is clamped at -700. Field values at or below exp(-700)
+# ~ 1e-304 (the clamped tails included) are returned as exactly 0: see `flush_tiny`.
 _EXP_CLAMP = 700.0
-# From numpy's own kernel (which may round differently from libm), so that the shifted tail
-# is exactly 0.
 _EXP_FLOOR = float(np.exp(np.full(64, -_EXP_CLAMP))[0])
 
 
@@ -60,74 +64,168 @@ def profile_span_inverse(s_max: FloatArray, params: RiskParams) -> FloatArray:
     return 1.0 / np.maximum(s_max - params.s_min, _MIN_PROFILE_SPAN)
 
 
-def field_over_peak(
-    s: FloatArray,
-    t: FloatArray,
+def flush_tiny(field: FloatArray) -> FloatArray:
+    """Set field values at or below exp(-700) (~1e-304, the clamped tails) to 0, in place."""
+    field *= field > _EXP_FLOOR
+    return field
+
+
+def straight_field(
+    x: FloatArray,
+    y: FloatArray,
     s_max: FloatArray,
     inv_span: FloatArray,
     params: RiskParams,
     out: FloatArray,
     ahead: BoolArray,
 ) -> FloatArray:
-    """DRF / A at arc coordinates (s, t) (m), written into `out` and returned.
+    """DRF / A of a straight-driving target (k = 0: s = x, t = y), written into `out`.
 
-    A kernel run on every footprint sample point, so it works in place: `s` and `t` are
-    overwritten; `out` (float) and `ahead` (bool) are scratch arrays of their shape. `s_max`
-    and `inv_span` (from `profile_span_inverse`) broadcast against `s`. The result may be
-    negative by at most 1e-320 (exp's rounding at the clamp below); callers clip at 0 after
-    taking maxima, where it is cheaper.
+    Args:
+        x: target-frame x (m) of the points; overwritten.
+        y: target-frame y (m); overwritten.
+        s_max: the target's reach (m), broadcasting against `x`.
+        inv_span: 1 / (s_max - s_min) (1/m) from `profile_span_inverse`, broadcasting.
+        params: the constants.
+        out: float array of the points' shape, for the result.
+        ahead: bool scratch array of the points' shape.
+
+    Returns:
+        `out`; before `flush_tiny`, clamped tails hold tiny positive values.
     """
     # a(s) / A = ((s_max - max(s, s_min)) / (s_max - s_min))^2 on [0, s_max): clipping
-    # (s_max - s) / (s_max - s_min) to [0, 1] gives exactly the base, including the flat top.
+    # (s_max - s) / (s_max - s_min) to [0, 1] gives exactly this base, flat top included.
     q = out
-    np.subtract(s_max, s, out=q)
+    np.subtract(s_max, x, out=q)
     q *= inv_span
-    np.minimum(q, 1.0, out=q)
-    np.maximum(q, 0.0, out=q)
-    np.greater_equal(s, 0.0, out=ahead)
+    np.clip(q, 0.0, 1.0, out=q)
+    np.greater_equal(x, 0.0, out=ahead)
     q *= ahead
     q *= q
     # exp(-t^2 / (2 sigma^2)) with sqrt(2) sigma = sqrt(2) (B max(s, s_min) + C).
-    np.maximum(s, params.s_min, out=s)
-    s *= _SQRT2 * params.B
-    s += _SQRT2 * params.C
-    np.divide(t, s, out=t)
-    np.square(t, out=t)
-    # numpy's exp leaves its vectorised path, 20 to 100 times slower, for arguments below
-    # about -708; the Gaussian is clamped at exp(-700) ~ 1e-304 and shifted down by that, so
-    # the tails are exactly 0 there and every other value moves by less than 1e-303.
-    np.minimum(t, _EXP_CLAMP, out=t)
-    np.negative(t, out=t)
-    np.exp(t, out=t)
-    t -= _EXP_FLOOR
-    q *= t
+    np.maximum(x, params.s_min, out=x)
+    x *= _SQRT2 * params.B
+    x += _SQRT2 * params.C
+    y /= x
+    np.square(y, out=y)
+    np.minimum(y, _EXP_CLAMP, out=y)
+    np.negative(y, out=y)
+    np.exp(y, out=y)
+    q *= y
     return q
 
 
-def arc_coordinates(
-    x: FloatArray, y: FloatArray, k: FloatArray, inv_k: FloatArray, scratch: FloatArray
-) -> None:
-    """Replace target-frame points (x, y) by their arc coordinates (s, t) (m), in place.
+@dataclass(frozen=True)
+class CurvedArcs:
+    """Per-target constants of the curved kernel, for curvature k != 0, each broadcastable.
 
-    s = atan2(k x, 1 - k y) / k and t = (1 - hypot(k x, 1 - k y)) / k, for curvature k != 0
-    (1/m); `k` and `inv_k = 1/k` broadcast against `x`; `scratch` is a float array of its
-    shape. On return `x` holds s and `y` holds t.
+    The kernel mirrors the points by sign(k), y' = sign(k) y, so that every arc turns left
+    with kappa = |k|, and measures the swept angle theta' = kappa s in [0, 2 pi), so that the
+    points behind the target (which the spec's atan2 puts at s < 0) land beyond pi >= kappa
+    s_max, where a(s) is 0 already. With phi = theta' - pi = atan2(-kappa x, kappa y' - 1):
+
+        (s_max - s) / (s_max - s_min) = (phi_max - phi) * c1
+        sqrt(2) sigma(s) kappa        = sqrt(2) B max(phi, phi_min) + a0
+        t / (sqrt(2) sigma(s))        = (1 - hypot(kappa x, 1 - kappa y')) / (sqrt(2) sigma kappa)
+
+    Attributes:
+        sign: sign(k), for mirroring y.
+        neg_kappa: -|k| (1/m).
+        kappa: |k| (1/m).
+        phi_max: |k| s_max - pi.
+        c1: 1 / (|k| (s_max - s_min)).
+        phi_min: |k| s_min - pi.
+        a0: sqrt(2) (B pi + C |k|).
+    """
+
+    sign: FloatArray
+    neg_kappa: FloatArray
+    kappa: FloatArray
+    phi_max: FloatArray
+    c1: FloatArray
+    phi_min: FloatArray
+    a0: FloatArray
+
+    @classmethod
+    def of(cls, k: FloatArray, s_max: FloatArray, params: RiskParams) -> CurvedArcs:
+        """The constants for curvature `k` (1/m, nonzero) and capped reach `s_max` (m)."""
+        kappa = np.abs(k)
+        return cls(
+            sign=np.sign(k),
+            neg_kappa=-kappa,
+            kappa=kappa,
+            phi_max=kappa * s_max - np.pi,
+            c1=profile_span_inverse(s_max, params) / kappa,
+            phi_min=kappa * params.s_min - np.pi,
+            a0=_SQRT2 * (params.B * np.pi + params.C * kappa),
+        )
+
+    def rows(self) -> tuple[FloatArray, ...]:
+        """The constants in attribute order."""
+        return (
+            self.sign,
+            self.neg_kappa,
+            self.kappa,
+            self.phi_max,
+            self.c1,
+            self.phi_min,
+            self.a0,
+        )
+
+
+def curved_field(
+    x: FloatArray,
+    y_mirrored: FloatArray,
+    arcs: CurvedArcs,
+    params: RiskParams,
+    out: FloatArray,
+    scratch: FloatArray,
+) -> FloatArray:
+    """DRF / A of a target on an arc (k != 0), written into `out`.
+
+    Args:
+        x: target-frame x (m) of the points; overwritten.
+        y_mirrored: target-frame y times sign(k) (m); overwritten.
+        arcs: the target's `CurvedArcs`, broadcasting against `x`.
+        params: the constants.
+        out: float array of the points' shape, for the result.
+        scratch: float scratch array of the points' shape.
+
+    Returns:
+        `out`; before `flush_tiny`, clamped tails hold tiny positive values.
     """
     kx = scratch
-    np.multiply(k, x, out=kx)
-    u = y
-    u *= k
-    np.subtract(1.0, u, out=u)
-    np.arctan2(kx, u, out=x)
-    x *= inv_k
+    np.multiply(x, arcs.neg_kappa, out=kx)  # -kappa x
+    u = y_mirrored
+    u *= arcs.kappa
+    u -= 1.0  # -(1 - kappa y')
+    phi = x
+    np.arctan2(kx, u, out=phi)  # theta' - pi, in (-pi, pi]
     # hypot via sqrt: numpy's hypot is an order of magnitude slower, and nothing here is
     # large enough to overflow a square.
-    kx *= kx
+    h = kx
+    h *= h
     u *= u
-    kx += u
-    np.sqrt(kx, out=kx)
-    np.subtract(1.0, kx, out=y)
-    y *= inv_k
+    h += u
+    np.sqrt(h, out=h)
+    q = out
+    np.subtract(arcs.phi_max, phi, out=q)
+    q *= arcs.c1
+    np.clip(q, 0.0, 1.0, out=q)
+    q *= q
+    sigma_kappa = phi
+    np.maximum(phi, arcs.phi_min, out=sigma_kappa)
+    sigma_kappa *= _SQRT2 * params.B
+    sigma_kappa += arcs.a0
+    w = h
+    np.subtract(1.0, h, out=w)
+    w /= sigma_kappa
+    np.square(w, out=w)
+    np.minimum(w, _EXP_CLAMP, out=w)
+    np.negative(w, out=w)
+    np.exp(w, out=w)
+    q *= w
+    return q
 
 
 def drf(
@@ -150,7 +248,7 @@ def drf(
     or `(targets, obstacles, frames)` against per-target `(targets, 1, frames)` motion.
 
     Returns:
-        The DRF, float64 of the broadcast shape.
+        The DRF, float64 of the broadcast shape. Values below 1e-304 are returned as 0.
 
     Raises:
         ValueError: an input is NaN or infinite, speed is negative, or shapes do not broadcast.
@@ -161,20 +259,26 @@ def drf(
     require("speed", vb, vb >= 0.0, ">= 0 m/s")
     shape = xb.shape
     k, s_max = arc_parameters(vb.ravel(), wb.ravel(), params)
-    inv_span = profile_span_inverse(s_max, params)
-    xf, yf = xb.ravel(), yb.ravel()
+    # + 0.0 turns -0.0 into +0.0, so that x = -0.0 counts as s = 0, as in the formula.
+    xf, yf = xb.ravel() + 0.0, yb.ravel()
     out = np.empty(xf.shape, dtype=np.float64)
     # Fancy indexing copies, so the kernels may overwrite what they are given.
-    for idx, curved in ((np.flatnonzero(k == 0.0), False), (np.flatnonzero(k != 0.0), True)):
-        s, t = xf[idx], yf[idx]
-        scratch = np.empty_like(s)
-        if curved:
-            kc = k[idx]
-            arc_coordinates(s, t, kc, 1.0 / kc, scratch)
-        field_over_peak(
-            s, t, s_max[idx], inv_span[idx], params, scratch, np.empty(s.shape, np.bool_)
-        )
-        out[idx] = scratch
-    np.maximum(out, 0.0, out=out)
+    idx = np.flatnonzero(k == 0.0)
+    px = xf[idx]
+    out[idx] = straight_field(
+        px,
+        yf[idx],
+        s_max[idx],
+        profile_span_inverse(s_max[idx], params),
+        params,
+        np.empty_like(px),
+        np.empty(px.shape, dtype=np.bool_),
+    )
+    idx = np.flatnonzero(k != 0.0)
+    arcs = CurvedArcs.of(k[idx], s_max[idx], params)
+    px = xf[idx]
+    py = yf[idx] * arcs.sign
+    out[idx] = curved_field(px, py, arcs, params, np.empty_like(px), np.empty_like(px))
+    flush_tiny(out)
     out *= params.A
     return out.reshape(shape)

@@ -16,7 +16,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from risk._checks import BoolArray, FloatArray, IntArray, broadcast, finite_array, require
-from risk.field import arc_coordinates, arc_parameters, field_over_peak, profile_span_inverse
+from risk.field import (
+    CurvedArcs,
+    arc_parameters,
+    curved_field,
+    flush_tiny,
+    profile_span_inverse,
+    straight_field,
+)
 from risk.geometry import separating_axes_overlap
 from risk.params import DEFAULT_RISK_PARAMS, RiskParams
 from risk.states import VehicleStates
@@ -93,34 +100,40 @@ def collision_cost(
     return _cost(m, v * v, np.broadcast_to(c * c, m.shape).copy(), params)
 
 
-def _cost(mass: FloatArray, speed2: FloatArray, closing2: FloatArray, p: RiskParams) -> FloatArray:
+def _cost(
+    mass: FloatArray,
+    speed2: FloatArray,
+    closing2: FloatArray,
+    p: RiskParams,
+    out: FloatArray | None = None,
+) -> FloatArray:
     """w_b E_b + w_a E_a + w_r E_r from m (kg), v^2 and c^2 (m^2/s^2); consumes `closing2`.
 
     E_a = m v^2 / 2 / 1000 and E_r = m c^2 / 2 / 1000 (kJ), computed as
-    w_b E_b + m (w_a v^2 + w_r c^2) / 2000.
+    w_b E_b + m (w_a v^2 + w_r c^2) / 2000, into `out` if given.
     """
     closing2 *= p.w_r
     closing2 += p.w_a * speed2
     closing2 *= mass / 2000.0
-    closing2 += p.w_b * p.E_b
-    return closing2
+    result: FloatArray = np.add(closing2, p.w_b * p.E_b, out=out)
+    return result
 
 
-def unit_vector(angle: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(cos, sin) of `angle` (rad) from the half-angle tangent u = tan(angle / 2).
+def unit_vector(angle: FloatArray, out: tuple[FloatArray, FloatArray]) -> None:
+    """(cos, sin) of `angle` (rad), into `out`, from the half-angle tangent u = tan(angle / 2).
 
     cos = 2 / (1 + u^2) - 1 and sin = 2u / (1 + u^2) agree with np.cos and np.sin to within
     3e-16 and are exact at 0; numpy's tan is vectorised and its cos and sin are not, so this
     is several times faster on obstacle-frame arrays.
     """
-    u = np.multiply(angle, 0.5)
+    cos, u = out
+    np.multiply(angle, 0.5, out=u)
     np.tan(u, out=u)
-    two_over = np.square(u)
-    two_over += 1.0
-    np.divide(2.0, two_over, out=two_over)
-    u *= two_over
-    two_over -= 1.0
-    return two_over, u
+    np.square(u, out=cos)
+    cos += 1.0
+    np.divide(2.0, cos, out=cos)
+    u *= cos
+    cos -= 1.0
 
 
 ArrayT = TypeVar("ArrayT", bound=np.ndarray[Any, Any])
@@ -176,7 +189,6 @@ class _TargetFrames:
         self.cos, self.sin = np.cos(self.heading), np.sin(self.heading)
         self.speed = per_frame(target.speed)
         self.k, self.s_max = arc_parameters(self.speed, per_frame(target.yaw_rate), p)
-        self.inv_k = np.divide(1.0, self.k, out=np.zeros_like(self.k), where=self.k != 0.0)
         self.inv_span = profile_span_inverse(self.s_max, p)
         self.straight = self.k == 0.0
         # The field is zero outside the sector 0 <= s < s_max: where x < 0, and beyond the
@@ -188,7 +200,9 @@ class _TargetFrames:
         self.off = np.divide(
             np.sin(sweep), np.abs(self.k), out=self.s_max.copy(), where=~self.straight
         )
-        self.arc_rows = (self.s_max, self.inv_span, self.k, self.inv_k)
+        # Curvature 1 where straight keeps the curved kernel's constants finite there.
+        arcs = CurvedArcs.of(np.where(self.straight, 1.0, self.k), self.s_max, p)
+        self.arc_rows = (self.s_max, self.inv_span, *arcs.rows())
         self.length, self.width = per_frame(target.length), per_frame(target.width)
         self.reach = 0.5 * np.sqrt(self.length**2 + self.width**2)
 
@@ -209,18 +223,14 @@ class _Workspace(threading.local):
 
     def __init__(self) -> None:
         n = 9 * _POINTS_BLOCK
-        self.x, self.y, self.scratch = np.empty(n), np.empty(n), np.empty(n)
+        self.floats = np.empty((4, n))
         self.ahead = np.empty(n, dtype=np.bool_)
 
-    def points(self, m: int) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
-        """Views `(9, m)` of the scratch arrays."""
+    def points(self, m: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, BoolArray]:
+        """Four float and one bool view `(9, m)` of the scratch arrays."""
         n = 9 * m
-        return (
-            self.x[:n].reshape(9, m),
-            self.y[:n].reshape(9, m),
-            self.scratch[:n].reshape(9, m),
-            self.ahead[:n].reshape(9, m),
-        )
+        px, py, scratch, spare = (a[:n].reshape(9, m) for a in self.floats)
+        return px, py, scratch, spare, self.ahead[:n].reshape(9, m)
 
 
 _WORKSPACE = _Workspace()
@@ -233,19 +243,26 @@ def _largest_field_over_peak(
 
     Args:
         footprint: `(6, m)`: centre x, y in the target frame (m), unit vector (cos, sin) of
-            the obstacle's heading in that frame, half length and half width (m).
-        arc: `(4, m)`: s_max (m), 1 / (s_max - s_min) (1/m), k and 1 / k (1/m) of the target.
+            the obstacle's heading in that frame, half length and half width (m); the rows
+            of the curved obstacle-frames are overwritten.
+        arc: `(9, m)`: the target's s_max (m) and 1 / (s_max - s_min) (1/m), then its
+            `CurvedArcs.rows()`.
         n_straight: the first `n_straight` obstacle-frames have a straight-driving target
-            (k = 0); the others a curving one.
+            (k = 0); the others a turning one.
         params: the constants.
     """
     m = footprint.shape[1]
-    px, py, scratch, ahead = _WORKSPACE.points(m)
+    px, py, scratch, spare, ahead = _WORKSPACE.points(m)
+    curved = slice(n_straight, None)
+    # Mirror the curved ones (y and the heading's sine), as `curved_field` takes them.
+    footprint[1, curved] *= arc[2, curved]
+    footprint[3, curved] *= arc[2, curved]
     x, y, c, s, hl, hw = footprint
     half_length = (hl * c, hl * s)
     half_width = (np.negative(hw * s), hw * c)
     for pts, mid, lo, wi in zip((px, py), (x, y), half_length, half_width, strict=True):
-        pts[0] = mid
+        # + 0.0 turns -0.0 into +0.0, so that x = -0.0 counts as s = 0, as in the formula.
+        np.add(mid, 0.0, out=pts[0])
         np.add(mid, lo, out=pts[1])
         np.subtract(mid, lo, out=pts[2])
         np.add(mid, wi, out=pts[3])
@@ -254,13 +271,27 @@ def _largest_field_over_peak(
         np.subtract(pts[1], wi, out=pts[6])
         np.add(pts[2], wi, out=pts[7])
         np.subtract(pts[2], wi, out=pts[8])
-    if n_straight < m:
-        curved = slice(n_straight, None)
-        arc_coordinates(
-            px[:, curved], py[:, curved], arc[2, curved], arc[3, curved], scratch[:, curved]
+    straight = slice(None, n_straight)
+    if n_straight:
+        straight_field(
+            px[:, straight],
+            py[:, straight],
+            arc[0, straight],
+            arc[1, straight],
+            params,
+            scratch[:, straight],
+            ahead[:, straight],
         )
-    field = field_over_peak(px, py, arc[0], arc[1], params, scratch, ahead)
-    result: FloatArray = field.max(axis=0)
+    if n_straight < m:
+        curved_field(
+            px[:, curved],
+            py[:, curved],
+            CurvedArcs(*arc[2:, curved]),
+            params,
+            scratch[:, curved],
+            spare[:, curved],
+        )
+    result: FloatArray = scratch.max(axis=0)
     return result
 
 
@@ -270,14 +301,16 @@ def _risk_block(
     obstacles: tuple[FloatArray, ...],
     mask: BoolArray | None,
     params: RiskParams,
-) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
-    """p, cost, R and overlap of one block of obstacle-frames, each of the block's shape."""
+    out: tuple[FloatArray, FloatArray, FloatArray, BoolArray],
+) -> None:
+    """p, cost, R and overlap of one block of obstacle-frames, written into `out`."""
     ox, oy, oh, ov, ol, ow, om = (_part(a, index) for a in obstacles)
     b, _, t = index
     per_frame = (b, slice(None), t)
     tx, ty, th = _part(tg.x, per_frame), _part(tg.y, per_frame), _part(tg.heading, per_frame)
     ct, st, tv = _part(tg.cos, per_frame), _part(tg.sin, per_frame), _part(tg.speed, per_frame)
-    shape = np.broadcast_shapes(ox.shape, oy.shape, oh.shape, ov.shape, tx.shape)
+    out_p, out_cost, out_risk, out_overlap = out
+    shape = out_p.shape
     # The footprint in the target frame, one row each: centre (x, y), heading (c_rel, s_rel),
     # half length, half width.
     footprint = np.empty((6, *shape))
@@ -288,7 +321,7 @@ def _risk_block(
     x += dy * st
     np.multiply(dy, ct, out=y)
     y -= dx * st
-    c_rel[...], s_rel[...] = unit_vector(oh - th)
+    unit_vector(oh - th, out=(c_rel, s_rel))
     np.multiply(ol, 0.5, out=half_length)
     np.multiply(ow, 0.5, out=half_width)
     rho = 0.5 * np.sqrt(ol * ol + ow * ow)
@@ -317,7 +350,8 @@ def _risk_block(
             frame += (idx // (shape[1] * shape[2])) * shape[2]
         return frame
 
-    p = np.zeros(shape)
+    p = out_p if out_p.flags.c_contiguous else np.empty(shape)
+    p.fill(0.0)
     flat_p = p.reshape(-1)
     straight = _part(tg.straight, per_frame)
     idx_straight = np.flatnonzero(reaches & straight)
@@ -330,11 +364,13 @@ def _risk_block(
             min(max(idx_straight.size - j, 0), sub.size),
             params,
         )
-    np.maximum(p, 0.0, out=p)
+    flush_tiny(p)
     if params.A != 1.0:
         p *= params.A
 
-    overlap = np.zeros(shape, dtype=np.bool_)
+    overlap = out_overlap if out_overlap.flags.c_contiguous else np.empty(shape, np.bool_)
+    overlap.fill(False)
+    touches = False
     idx = np.flatnonzero(near)
     if idx.size:
         frame = frame_of(idx)
@@ -351,7 +387,8 @@ def _risk_block(
             2.0 * fl,
             2.0 * fw,
         )
-        if touching.any():
+        touches = bool(touching.any())
+        if touches:
             overlap.reshape(-1)[idx] = touching
             p[overlap] = 1.0
 
@@ -368,13 +405,17 @@ def _risk_block(
     closing2 *= closing2
     np.maximum(dist2, np.finfo(np.float64).tiny, out=dist2)
     closing2 /= dist2
-    cost = _cost(om, ov * ov, closing2, params)
+    cost = _cost(om, ov * ov, closing2, params, out=out_cost)
     if mask is not None:
         cost *= mask
-    risk = p * cost
-    np.minimum(risk, params.risk_cap, out=risk)
-    risk[overlap] = params.risk_cap
-    return p, cost, risk, overlap
+    np.multiply(p, cost, out=out_risk)
+    np.minimum(out_risk, params.risk_cap, out=out_risk)
+    if touches:
+        out_risk[overlap] = params.risk_cap
+    if p is not out_p:
+        out_p[...] = p
+    if overlap is not out_overlap:
+        out_overlap[...] = overlap
 
 
 def pairwise_risk(
@@ -455,11 +496,14 @@ def pairwise_risk(
                         slice(n0, n0 + n_step),
                         slice(t0, t0 + t_step),
                     )
-                    block = _risk_block(
-                        tg, index, obs, None if mask is None else _part(mask, index), params
+                    _risk_block(
+                        tg,
+                        index,
+                        obs,
+                        None if mask is None else _part(mask, index),
+                        params,
+                        (p[index], cost[index], risk[index], overlap[index]),
                     )
-                    for out, value in zip((p, cost, risk, overlap), block, strict=True):
-                        out[index] = value
     total = np.minimum(risk.sum(axis=1), params.risk_cap)
     return PairwiseRisk(
         p=p.reshape(shape),

@@ -146,8 +146,10 @@ def test_tight_arc_is_capped_before_it_wraps() -> None:
         x, y = (r - offset) * np.sin(theta), r - (r - offset) * np.cos(theta)
         field = risk.drf(x, y, v, w)
         # Nothing past the far side of the circle: the field is zero from pi on, where a
-        # wrapped atan2 would put points back near the target.
-        assert np.all(field[theta >= np.pi] == 0.0)
+        # wrapped atan2 would put points back near the target. (The sample at theta = pi is
+        # in fact just short of it: sin(pi) = 1.2e-16 in floating point.)
+        assert np.all(field[theta > np.pi] == 0.0)
+        assert field[theta == np.pi].max() < 1e-30
         # It falls continuously to zero at the cap.
         near_cap = field[(theta > 0.95 * np.pi) & (theta < np.pi)]
         assert near_cap.max() < 5e-3

@@ -38,8 +38,8 @@ def frames(states: VehicleStates, *shape: int) -> VehicleStates:
 
 
 def random_scene(rng: np.random.Generator, n: int, t: int, batch: tuple[int, ...] = ()):
-    tgt = batch + (t,)
-    obs = batch + (n, t)
+    tgt = (*batch, t)
+    obs = (*batch, n, t)
     target = VehicleStates(
         rng.uniform(-3, 3, tgt),
         rng.uniform(-3, 3, tgt),
@@ -339,3 +339,20 @@ def test_vehicle_states_broadcast_and_are_read_only_copies() -> None:
         VehicleStates(np.zeros(3), np.zeros(4), 0, 0, 0, 1, 1, 1)
     with pytest.raises(ValueError, match="x must be numeric"):
         VehicleStates("a", 0, 0, 0, 0, 1, 1, 1)  # type: ignore[arg-type]
+
+
+def test_inputs_constant_along_an_axis_give_the_same_result_as_copies() -> None:
+    rng = np.random.default_rng(4)
+    target, obstacles = random_scene(rng, n=5, t=8)
+    # Obstacles parked (constant over the frames) and a target constant over the frames.
+    parked = VehicleStates(*(getattr(obstacles, f)[:, :1] for f in FIELDS))
+    still = VehicleStates(*(getattr(target, f)[:1] for f in FIELDS))
+    for tgt, obs in ((target, parked), (still, obstacles), (still, parked)):
+        shape = np.broadcast_shapes(tgt.shape, obs.shape)
+        full_t = VehicleStates(
+            *(np.array(np.broadcast_to(getattr(tgt, f), shape[-1:])) for f in FIELDS)
+        )
+        full_o = VehicleStates(*(np.array(np.broadcast_to(getattr(obs, f), shape)) for f in FIELDS))
+        r, expected = risk.pairwise_risk(tgt, obs), risk.pairwise_risk(full_t, full_o)
+        for name in ("p", "cost", "R", "R_0", "overlap"):
+            np.testing.assert_array_equal(getattr(r, name), getattr(expected, name))
