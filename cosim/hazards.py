@@ -61,6 +61,9 @@ class HazardParams:
             rear for a cut-in or a merge.
         cut_in_min_speed_ratio: an intruder slower than this fraction of the target's speed
             is not a cut-in but an obstacle; it is not chosen.
+        merge_gap: (min, max) gap (m) for a merge: ramp vehicles are found further ahead.
+        merge_min_speed_ratio: as `cut_in_min_speed_ratio` for a merge, lower because a
+            vehicle on an acceleration lane is still accelerating.
         rear_end_decel: the leader's braking (m/s^2).
         rear_end_jerk: how fast that braking builds up (m/s^3).
         rear_end_brake_time: how long the leader brakes (s), then holds its speed.
@@ -83,6 +86,8 @@ class HazardParams:
     rear_end_gap: tuple[float, float] = (4.0, 40.0)
     cut_in_gap: tuple[float, float] = (1.0, 22.0)
     cut_in_min_speed_ratio: float = 0.7
+    merge_gap: tuple[float, float] = (1.0, 35.0)
+    merge_min_speed_ratio: float = 0.5
     rear_end_decel: Gauss = Gauss(6.5, 1.5, 3.5, 9.5)
     rear_end_jerk: float = 20.0
     rear_end_brake_time: Gauss = Gauss(2.5, 0.8, 1.0, 5.0)
@@ -130,17 +135,19 @@ def find_candidates(
     leader = api.vehicle.getLeader(target, p.rear_end_gap[1])
     if leader and leader[0] and p.rear_end_gap[0] <= leader[1] <= p.rear_end_gap[1]:
         out.append(Candidate(leader[0], "rear_end", float(leader[1]), 0))
-    # getNeighbors mode bits: 1 = left (else right), 2 = leaders (else followers).
-    min_speed = p.cut_in_min_speed_ratio * float(api.vehicle.getSpeed(target))
-    for mode, side in ((3, 1), (2, -1)):
+    # getNeighbors mode bits: 1 = right (else left), 2 = leaders (else followers); checked
+    # against SUMO 1.28 (mode 2 lists leaders in the lane of higher index, the left one).
+    target_speed = float(api.vehicle.getSpeed(target))
+    for mode, side in ((2, 1), (3, -1)):
         for vid, dist in api.vehicle.getNeighbors(target, mode):
-            if not p.cut_in_gap[0] <= dist <= p.cut_in_gap[1]:
+            merging = api.vehicle.getLaneID(vid) in merge_from
+            gap = p.merge_gap if merging else p.cut_in_gap
+            ratio = p.merge_min_speed_ratio if merging else p.cut_in_min_speed_ratio
+            if not gap[0] <= dist <= gap[1]:
                 continue
-            if float(api.vehicle.getSpeed(vid)) < min_speed:
+            if float(api.vehicle.getSpeed(vid)) < ratio * target_speed:
                 continue
-            lane = api.vehicle.getLaneID(vid)
-            kind = "merge" if lane in merge_from else "cut_in"
-            out.append(Candidate(vid, kind, float(dist), side))
+            out.append(Candidate(vid, "merge" if merging else "cut_in", float(dist), side))
     return out
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Lane:
-    """One lane: centreline `shape` (M, 2) in m, its width (m) and SUMO ids."""
+    """One lane: centreline `shape` (M, 2) in m, its width and length (m) and SUMO ids."""
 
     lane_id: str
     edge_id: str
@@ -21,6 +21,7 @@ class Lane:
     width: float
     shape: np.ndarray
     internal: bool
+    length: float
 
 
 class Path2D:
@@ -89,6 +90,7 @@ class RoadMap:
                     width=float(lane.getWidth()),
                     shape=np.asarray(lane.getShape(), dtype=np.float64),
                     internal=edge.getFunction() == "internal",
+                    length=float(lane.getLength()),
                 )
                 self._next[lane_id] = [
                     (c.getToLane().getID(), c.getViaLaneID() or "", c.getTo().getID())
@@ -103,6 +105,18 @@ class RoadMap:
                 self._next[lane.getID()] = [
                     (o.getID(), "", o.getEdge().getID()) for o in lane.getOutgoingLanes()
                 ]
+
+    def edge_ids(self) -> list[str]:
+        """Every edge id, internal ones included."""
+        return list(self._edge_lanes)
+
+    def edges_leading_to(self, edges: set[str]) -> set[str]:
+        """Normal edges with a connection into one of `edges` (directly or via a junction)."""
+        return {
+            self.lanes[lane_id].edge_id
+            for lane_id, nexts in self._next.items()
+            if not self.lanes[lane_id].internal and any(n[2] in edges for n in nexts)
+        }
 
     def neighbour(self, lane_id: str, side: int) -> Lane | None:
         """The lane left (`side` = +1) or right (-1) of `lane_id` on the same edge, if any."""

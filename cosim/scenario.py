@@ -52,12 +52,13 @@ from cosim.hazards import (
 from cosim.lanes import lanes_table
 from cosim.nets import NetSpec
 from cosim.recording import TrajectoryRecorder
-from cosim.roads import RoadMap
+from cosim.roads import Lane, RoadMap
 from cosim.run import RunConfig, write_run_json
 from cosim.schema import EVENTS, TRACKS, AtomicParquetWriter, write_table
 from cosim.simulation import Frame, Simulation
 
 STEP = 0.05
+KEEP_LANE_RESPECTING_GAPS = 0b10_0000_0000  # lane-change mode: no own changes; TraCI ones safe
 MANEUVER_NAMES = (
     "braking_only",
     "steering_only",
@@ -148,6 +149,8 @@ class TargetSlot:
     wanted: str | None = None  # conflict type to stage next
     wanted_since: float = 0.0
     seen_since: int | None = None  # first step it was seen as a target
+    lane_change_mode: int | None = None  # its own mode while kept right for a merge
+    paced: str | None = None  # ramp vehicle timed to merge beside it
 
 
 def _states(frame: Frame, rows: np.ndarray) -> risk.VehicleStates:
@@ -185,6 +188,11 @@ class HazardRunner:
         self.road = RoadMap(net.net_file)
         self.merge_from = merge_lanes(self.road, net.on_ramp_edges, net.main_edges)
         self.main_edges = set(net.main_edges)
+        merge_edges = {self.road.lanes[lane].edge_id for lane in self.merge_from}
+        self.ramp_edges = [e for e in net.on_ramp_edges if e not in self.main_edges]
+        self.merge_approach = (self.road.edges_leading_to(merge_edges) - merge_edges) & (
+            self.main_edges or set(self.road.edge_ids())
+        )
         weights = {k: v for k, v in self.p.conflict_weights.items() if k in CONFLICT_TYPES}
         if not self.merge_from:
             weights.pop("merge", None)
@@ -321,6 +329,84 @@ class HazardRunner:
         return not self.main_edges or lane.edge_id in self.main_edges
 
     # -- triggering --------------------------------------------------------------------------
+    def _keep_right_for_merge(self, slot: TargetSlot, lane: Lane) -> None:
+        """Staging a merge: the target keeps to the main lane beside the acceleration lane.
+
+        Like a driver who stays in the slow lane before an on-ramp: its own lane changes are
+        off (a requested change still respects gaps) until the merge is staged or given up.
+        """
+        target = slot.vehicle_id
+        if slot.wanted != "merge" or target is None:
+            return
+        if lane.edge_id in self.merge_approach:
+            wanted_index = 0
+        elif any(m.startswith(lane.edge_id + "_") for m in self.merge_from):
+            wanted_index = 1
+        else:
+            self._release_keep_right(slot)
+            return
+        if slot.lane_change_mode is None:
+            slot.lane_change_mode = int(self.api.vehicle.getLaneChangeMode(target))
+            self.api.vehicle.setLaneChangeMode(target, KEEP_LANE_RESPECTING_GAPS)
+        if lane.index != wanted_index:
+            self.api.vehicle.changeLane(target, wanted_index, 2.0)
+        if wanted_index == 0:
+            self._pace_ramp_vehicle(slot, lane)
+
+    def _pace_ramp_vehicle(self, slot: TargetSlot, lane: Lane) -> None:
+        """Time a vehicle on the on-ramp to reach the acceleration lane just ahead of the target.
+
+        The hazard-triggering algorithm steers its background vehicles; this one is paced
+        (`setSpeed`, SUMO's own safety checks still on) until the merge is staged.
+        """
+        api = self.api
+        target = slot.vehicle_id
+        d_t = lane.length - float(api.vehicle.getLanePosition(target))
+        v_t = max(float(api.vehicle.getSpeed(target)), 1.0)
+        if d_t > 500.0:
+            return
+        arrive_t = d_t / v_t
+        if slot.paced is None or slot.paced not in api.vehicle.getIDList():
+            best, best_dt = None, math.inf
+            for vid in self._ramp_vehicles():
+                if vid in self.busy:
+                    continue
+                d_r = self._distance_to_merge(vid)
+                dt = abs(d_r / max(float(api.vehicle.getSpeed(vid)), 1.0) - arrive_t)
+                if dt < best_dt:
+                    best, best_dt = vid, dt
+            if best is None:
+                return
+            slot.paced = best
+        d_r = self._distance_to_merge(slot.paced)
+        limit = float(api.vehicle.getAllowedSpeed(slot.paced))
+        speed = float(np.clip((d_r + 15.0) / max(arrive_t, 0.5), 8.0, 1.2 * limit))
+        api.vehicle.setSpeed(slot.paced, speed)
+
+    def _ramp_vehicles(self) -> list[str]:
+        vids: list[str] = []
+        for edge in self.ramp_edges:
+            vids.extend(self.api.edge.getLastStepVehicleIDs(edge))
+        return vids
+
+    def _distance_to_merge(self, vid: str) -> float:
+        """Metres a ramp vehicle still has to drive to the start of the acceleration lane."""
+        lane = self.road.lanes.get(self.api.vehicle.getLaneID(vid))
+        pos = float(self.api.vehicle.getLanePosition(vid))
+        if lane is None or lane.lane_id in self.merge_from:
+            return -pos if lane is not None else 0.0
+        return lane.length - pos
+
+    def _release_keep_right(self, slot: TargetSlot) -> None:
+        if slot.paced is not None:
+            if slot.paced in self.api.vehicle.getIDList() and slot.paced not in self.busy:
+                self.api.vehicle.setSpeed(slot.paced, -1)
+            slot.paced = None
+        if slot.lane_change_mode is not None and slot.vehicle_id is not None:
+            if slot.vehicle_id in self.api.vehicle.getIDList():
+                self.api.vehicle.setLaneChangeMode(slot.vehicle_id, slot.lane_change_mode)
+            slot.lane_change_mode = None
+
     def _try_trigger(
         self, slot_i: int, slot: TargetSlot, frame: Frame, index: dict[str, int]
     ) -> None:
@@ -330,11 +416,11 @@ class HazardRunner:
         if slot.wanted is None or frame.time - slot.wanted_since > 60.0:
             slot.wanted = self.types[int(self.rng.choice(len(self.types), p=self.type_p))]
             slot.wanted_since = frame.time
-        if (
-            frame.lane_id[index[target]] not in self.road.lanes
-            or self.road.lanes[frame.lane_id[index[target]]].internal
-        ):
+            self._release_keep_right(slot)
+        lane = self.road.lanes.get(frame.lane_id[index[target]])
+        if lane is None or lane.internal:
             return
+        self._keep_right_for_merge(slot, lane)
         candidates = [
             c for c in find_candidates(self.api, target, self.merge_from, self.p)
             if c.conflict_type == slot.wanted and c.vehicle_id in index
@@ -374,6 +460,7 @@ class HazardRunner:
             trigger_step=frame.step,
         )  # fmt: skip
         self.next_event_id += 1
+        self._release_keep_right(slot)
         self.active.append(ev)
         self.busy.update((target, h))
         self.last_trigger_time = frame.time
