@@ -155,9 +155,9 @@ def _to_blocks(a: ArrayT, shape: tuple[int, ...], n_batch: int) -> ArrayT:
     """
     c = _compact(np.broadcast_to(a, shape))
     if all(n == 1 for n in c.shape[:-2]):
-        return c.reshape(1, *c.shape[-2:])  # type: ignore[return-value]
+        return cast(ArrayT, c.reshape(1, *c.shape[-2:]))
     full = np.broadcast_to(c, (*shape[:-2], *c.shape[-2:]))
-    return full.reshape(n_batch, *c.shape[-2:])  # type: ignore[return-value]
+    return cast(ArrayT, full.reshape(n_batch, *c.shape[-2:]))
 
 
 def _part(a: ArrayT, index: tuple[slice, slice, slice]) -> ArrayT:
@@ -209,9 +209,10 @@ class _TargetFrames:
 
 # Obstacle-frames per block, and candidate obstacle-frames per batch of sample points: big
 # enough that numpy's per-call overhead (a microsecond or more) is small, small enough that
-# the temporaries stay in the cache.
+# the temporaries mostly stay in the cache (measured: smaller batches are slower, larger ones
+# no faster). The sample points' workspace is 2.4 MB per thread.
 _BLOCK = 32768
-_POINTS_BLOCK = 4096
+_POINTS_BLOCK = 8192
 
 
 class _Workspace(threading.local):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -356,3 +357,14 @@ def test_inputs_constant_along_an_axis_give_the_same_result_as_copies() -> None:
         r, expected = risk.pairwise_risk(tgt, obs), risk.pairwise_risk(full_t, full_o)
         for name in ("p", "cost", "R", "R_0", "overlap"):
             np.testing.assert_array_equal(getattr(r, name), getattr(expected, name))
+
+
+def test_concurrent_threads_get_their_own_workspace() -> None:
+    rng = np.random.default_rng(12)
+    scenes = [random_scene(rng, n=40, t=100) for _ in range(4)]
+    expected = [risk.pairwise_risk(t, o).R for t, o in scenes]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        for _ in range(3):
+            results = list(pool.map(lambda s: risk.pairwise_risk(*s).R, scenes))
+            for got, want in zip(results, expected, strict=True):
+                np.testing.assert_array_equal(got, want)
