@@ -99,7 +99,9 @@ class RiskParams:
     straight_curvature: float = 1e-6
     v_floor_curvature: float = 0.1
     v_floor_s_max: float = 5.0
-    masses: Mapping[str, float] = field(default_factory=lambda: VCLASS_MASSES, hash=False)
+    masses: Mapping[str, float] = field(
+        default_factory=lambda: VCLASS_MASSES, hash=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         for f in fields(self):
