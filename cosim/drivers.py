@@ -57,27 +57,29 @@ class DriverProfile:
 
 
 PROFILES: tuple[DriverProfile, ...] = (
+    # Manoeuvre mixes are (braking only, steering only, braking then steering, steering then
+    # braking); the population averages near the paper's Table II (5 / 34 / 41 / 20 %).
     # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
-    DriverProfile("attentive", 0.70, 0.20, 8.0, 0.8, 40.0, 4.0, 0.6, 0.5, (0.45, 0.15, 0.35, 0.05)),
-    DriverProfile("average", 0.95, 0.25, 6.5, 1.0, 25.0, 3.5, 0.5, 0.6, (0.40, 0.20, 0.35, 0.05)),
-    DriverProfile("cautious", 1.00, 0.25, 5.5, 0.8, 20.0, 2.5, 0.4, 0.8, (0.60, 0.05, 0.30, 0.05)),
-    DriverProfile("swerver", 0.80, 0.25, 5.0, 1.0, 25.0, 5.0, 0.8, 0.4, (0.15, 0.50, 0.25, 0.10)),
-    DriverProfile("late", 1.60, 0.25, 7.0, 1.0, 30.0, 4.0, 0.6, 0.5, (0.40, 0.20, 0.35, 0.05)),
+    DriverProfile("attentive", 0.70, 0.20, 8.0, 0.8, 40.0, 4.0, 0.6, 0.5, (0.05, 0.30, 0.45, 0.20)),
+    DriverProfile("average", 0.95, 0.25, 6.5, 1.0, 25.0, 3.5, 0.5, 0.6, (0.05, 0.35, 0.40, 0.20)),
+    DriverProfile("cautious", 1.00, 0.25, 5.5, 0.8, 20.0, 2.5, 0.4, 0.8, (0.15, 0.20, 0.50, 0.15)),
+    DriverProfile("swerver", 0.80, 0.25, 5.0, 1.0, 25.0, 5.0, 0.8, 0.4, (0.02, 0.55, 0.18, 0.25)),
+    DriverProfile("late", 1.60, 0.25, 7.0, 1.0, 30.0, 4.0, 0.6, 0.5, (0.05, 0.35, 0.40, 0.20)),
     DriverProfile(
-        "distracted", 2.10, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.7, (0.45, 0.20, 0.30, 0.05)
+        "distracted", 2.10, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.7, (0.05, 0.30, 0.45, 0.20)
     ),
     DriverProfile(
-        "weak_braker", 1.00, 0.25, 3.5, 0.8, 12.0, 3.0, 0.5, 0.7, (0.50, 0.15, 0.30, 0.05)
+        "weak_braker", 1.00, 0.25, 3.5, 0.8, 12.0, 3.0, 0.5, 0.7, (0.05, 0.35, 0.40, 0.20)
     ),
     DriverProfile(
-        "professional", 0.60, 0.15, 8.5, 0.5, 45.0, 5.0, 0.8, 0.3, (0.35, 0.20, 0.40, 0.05)
+        "professional", 0.60, 0.15, 8.5, 0.5, 45.0, 5.0, 0.8, 0.3, (0.03, 0.30, 0.45, 0.22)
     ),
-    DriverProfile("elderly", 1.40, 0.30, 5.0, 1.0, 15.0, 2.0, 0.3, 1.0, (0.55, 0.10, 0.30, 0.05)),
+    DriverProfile("elderly", 1.40, 0.30, 5.0, 1.0, 15.0, 2.0, 0.3, 1.0, (0.10, 0.25, 0.50, 0.15)),
     DriverProfile(
-        "aggressive", 0.85, 0.25, 7.5, 1.0, 35.0, 6.0, 1.0, 0.3, (0.25, 0.35, 0.30, 0.10)
+        "aggressive", 0.85, 0.25, 7.5, 1.0, 35.0, 6.0, 1.0, 0.3, (0.02, 0.45, 0.28, 0.25)
     ),
-    DriverProfile("novice", 1.25, 0.35, 5.5, 1.5, 18.0, 3.0, 0.5, 0.9, (0.45, 0.20, 0.30, 0.05)),
-    DriverProfile("sleepy", 2.60, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.8, (0.40, 0.25, 0.30, 0.05)),
+    DriverProfile("novice", 1.25, 0.35, 5.5, 1.5, 18.0, 3.0, 0.5, 0.9, (0.05, 0.35, 0.40, 0.20)),
+    DriverProfile("sleepy", 2.60, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.8, (0.05, 0.35, 0.40, 0.20)),
 )
 """The synthetic driver population; each target draws one per event (seeded)."""
 

@@ -81,20 +81,22 @@ class HazardParams:
     search_radius: float = 100.0
     search_every: int = 5
     conflict_weights: dict[str, float] = field(
-        default_factory=lambda: {"cut_in": 0.60, "merge": 0.18, "rear_end": 0.22}
+        # Attempts, not outcomes: a merge needs the target beside the acceleration lane and
+        # fails more often, so it is attempted more often than the 18 % it should end up as.
+        default_factory=lambda: {"cut_in": 0.50, "merge": 0.30, "rear_end": 0.20}
     )
-    rear_end_gap: tuple[float, float] = (4.0, 40.0)
-    cut_in_gap: tuple[float, float] = (1.0, 22.0)
+    rear_end_gap: tuple[float, float] = (3.0, 30.0)
+    cut_in_gap: tuple[float, float] = (-3.0, 15.0)
     cut_in_min_speed_ratio: float = 0.7
     merge_gap: tuple[float, float] = (1.0, 35.0)
     merge_min_speed_ratio: float = 0.5
     rear_end_decel: Gauss = Gauss(6.5, 1.5, 3.5, 9.5)
     rear_end_jerk: float = 20.0
     rear_end_brake_time: Gauss = Gauss(2.5, 0.8, 1.0, 5.0)
-    cut_in_lat_speed: Gauss = Gauss(1.6, 0.4, 0.8, 3.0)
+    cut_in_lat_speed: Gauss = Gauss(1.8, 0.5, 0.8, 3.0)
     cut_in_decel: Gauss = Gauss(2.0, 1.2, 0.0, 5.0)
-    decel_threshold: Gauss = Gauss(3.0, 0.5, 2.0, 4.5)
-    lateral_threshold: Gauss = Gauss(0.5, 0.15, 0.25, 1.0)
+    decel_threshold: Gauss = Gauss(4.0, 1.0, 2.0, 6.5)
+    lateral_threshold: Gauss = Gauss(0.9, 0.35, 0.3, 1.6)
     onset_timeout: float = 4.0
     no_hazard_timeout: float = 600.0
     warmup: float = 60.0
