@@ -54,7 +54,8 @@ def main() -> None:
     body = (
         f"`cosim run --net {args.net} --hazards {args.hazards} --seed {args.seed} --targets N`, "
         "one process pinned to one core, wall time of the whole process.\n\n"
-        "| targets | events | simulated (s) | wall (s) | real-time factor | events per core-hour |\n"
+        "| targets | events | simulated (s) | wall (s) | real-time factor "
+        "| events per core-hour |\n"
         "|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
         f"For scale: the paper recorded {PAPER_EVENTS} events in {PAPER_HOURS} h of driving "
         f"({PAPER_EVENTS / PAPER_HOURS:.0f} per hour). Target: 10,000 events per core-hour."
