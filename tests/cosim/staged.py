@@ -14,14 +14,14 @@ from cosim import nets
 from cosim.nets import NetSpec
 
 VTYPE = (
-    '<vType id="staged" vClass="passenger" length="4.5" width="1.8" maxSpeed="40" accel="2.6" '
-    'decel="4.5" emergencyDecel="9" sigma="0" tau="1.0" speedFactor="1" lcStrategic="0.05" '
+    '<vType id="staged" vClass="passenger" length="4.5" width="1.8" maxSpeed="25" accel="2.6" '
+    'decel="4.5" emergencyDecel="9" sigma="0" tau="0.5" speedFactor="1" lcStrategic="0.05" '
     'lcSpeedGain="0" lcKeepRight="0"/>'
 )
 
 LAYOUTS = {
     # conflict: (route edges, target lane, target pos, hazard lane, hazard pos, speed)
-    "rear_end": ("main_up main_acc main_down", 1, 200.0, 1, 240.0, 25.0),
+    "rear_end": ("main_up main_acc main_down", 1, 200.0, 1, 228.0, 25.0),
     "cut_in": ("main_up main_acc main_down", 1, 200.0, 2, 215.0, 25.0),
     # Slower, so that both are still beside each other on the 300 m acceleration lane at 5 s.
     "merge": ("main_acc main_down", 1, 10.0, 0, 30.0, 15.0),
