@@ -2,7 +2,7 @@
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-ARGS ?= --net ring_merge --duration 120 --seed 1 --out runs/ring_merge --overwrite
+ARGS ?= --net ring_merge --hazards 50 --seed 1 --out runs/ring_merge --overwrite
 
 .PHONY: venv run test lint
 
