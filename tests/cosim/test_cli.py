@@ -1,0 +1,115 @@
+"""The command line as a user meets it: listings, bad input, Ctrl-C, a user's own network."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from cosim.nets import bundled_names
+from tests.conftest import ROOT, run_cli
+
+
+def test_nets_lists_every_bundled_network_with_its_description() -> None:
+    proc = run_cli("nets")
+    assert proc.returncode == 0
+    names = bundled_names()
+    assert {"ring_merge", "highway_merge", "curved_road", "urban_intersection"} <= set(names)
+    for name in names:
+        line = next(ln for ln in proc.stdout.splitlines() if ln.startswith(name))
+        assert len(line.split(None, 1)[1]) > 20  # a real description
+
+
+def test_help_names_the_commands() -> None:
+    proc = run_cli("--help")
+    assert proc.returncode == 0
+    assert "run" in proc.stdout and "nets" in proc.stdout
+
+
+def test_unknown_network_is_a_one_line_usage_error(tmp_path: Path) -> None:
+    proc = run_cli("run", "--net", "atlantis", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "atlantis" in err and "ring_merge" in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        ("<net><edge", "not valid XML"),
+        ('<routes><vehicle id="a" depart="0"/></routes>', "not a SUMO network"),
+        ('<net><edge id="e"><lane id="e_0" allow="pedestrian"/></edge></net>', "no lane"),
+    ],
+)
+def test_malformed_network_is_a_clear_error(tmp_path: Path, content: str, problem: str) -> None:
+    net = tmp_path / "bad.net.xml"
+    net.write_text(content)
+    proc = run_cli("run", "--net", str(net), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 1
+    assert problem in proc.stderr and str(net) in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_network_file(tmp_path: Path) -> None:
+    proc = run_cli("run", "--net", str(tmp_path / "nope.net.xml"))
+    assert proc.returncode == 1 and "no such network file" in proc.stderr
+
+
+def test_non_empty_output_is_refused_unless_overwrite(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    out.mkdir()
+    keep = out / "notes.txt"
+    keep.write_text("mine")
+    proc = run_cli("run", "--net", "highway_merge", "--duration", "2", "--out", str(out))
+    assert proc.returncode == 2 and "not empty" in proc.stderr
+    proc = run_cli(
+        "run", "--net", "highway_merge", "--duration", "2", "--out", str(out), "--overwrite"
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert keep.read_text() == "mine"  # --overwrite replaces run files only
+    assert (out / "trajectories.parquet").exists()
+
+
+def test_user_network_gets_generated_traffic(tmp_path: Path) -> None:
+    net = ROOT / "sumo_nets" / "curved_road" / "curved_road.net.xml"
+    copy = tmp_path / "mine.net.xml"
+    copy.write_bytes(net.read_bytes())
+    out = tmp_path / "o"
+    proc = run_cli("run", "--net", str(copy), "--duration", "60", "--seed", "2", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "mine.generated.rou.xml").exists()
+    doc = json.loads((out / "run.json").read_text())
+    assert doc["net"] == "mine" and doc["summary"]["vehicles_seen"] > 0
+    assert pq.read_metadata(out / "trajectories.parquet").num_rows > 0
+
+
+@pytest.mark.slow
+def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "run", "--net", "ring_merge", "--duration", "3000",
+         "--out", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "lanes.parquet").exists():
+        time.sleep(0.2)
+    time.sleep(3.0)  # let it record a few thousand rows
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    doc = json.loads((out / "run.json").read_text())
+    assert doc["summary"]["interrupted"] is True
+    assert 0 < doc["summary"]["simulated_time"] < 3000
+    table = pq.read_table(out / "trajectories.parquet")  # a complete, valid file
+    assert table.num_rows == doc["summary"]["rows"] > 0
+    assert not list(out.glob(".*.tmp"))
