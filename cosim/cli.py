@@ -193,7 +193,7 @@ def _run_hazards(
         f"{summary.events} events in {summary.simulated_time:.0f} s simulated, "
         f"{summary.wall_time:.1f} s wall ({summary.real_time_factor:.1f}x real time, "
         f"{summary.events_per_hour:.0f} events/hour); {summary.aborted_hazards} hazards dropped "
-        f"before onset -> {out_dir}",
+        f"(no onset within the timeout, or a vehicle left mid-event) -> {out_dir}",
         highlight=False,
     )
     if summary.interrupted:

@@ -150,11 +150,16 @@ class BicycleState:
 class EvasiveDriver:
     """Executes a `ReactionPlan` with a kinematic bicycle model, one 0.05 s step at a time.
 
-    Until an action starts the vehicle keeps its speed and follows `path` (its lane at the
-    hazard onset); braking ramps up with the profile's jerk to the planned deceleration, capped
-    by friction; steering tracks `path` shifted by one lane width to `steer_side` with pure
-    pursuit, its curvature capped by the accepted lateral acceleration and the remaining
-    friction, the steering angle by its rate limit.
+    Until an action starts the vehicle keeps its speed and its lateral place on `path` (its
+    lane at the hazard onset); braking ramps up with the profile's jerk to the planned
+    deceleration, capped by friction; steering tracks `path` shifted by one lane width to
+    `steer_side` with pure pursuit, its curvature capped by the accepted lateral acceleration
+    and the remaining friction, the steering angle by its rate limit. After a contact
+    (`stopped`) it brakes at the friction limit with the wheel straightened until it stands.
+
+    Attributes:
+        first_action: seconds after onset at which the driver first braked or steered (None
+            until then, and forever if a contact came first).
     """
 
     profile: DriverProfile
@@ -166,33 +171,43 @@ class EvasiveDriver:
     onset_in: float  # seconds from now to the hazard onset (negative once past)
     limits: VehicleLimits = field(default_factory=VehicleLimits)
     stopped: bool = False
+    first_action: float | None = None
+
+    def __post_init__(self) -> None:
+        # Where in its lane it was when the driver took over: kept until it steers.
+        self.hold_offset = self.path.project(self.state.x, self.state.y)[1]
 
     def step(self, dt: float) -> BicycleState:
         """Advance the model by `dt` seconds and return its new state."""
         s = self.state
         t = -self.onset_in  # seconds since onset
         self.onset_in -= dt
-        if self.stopped:
-            s.speed, s.accel, s.yaw_rate = 0.0, 0.0, 0.0
-            return s
         friction = self.limits.mu * G
-        # Longitudinal: keep speed, then brake with a jerk-limited ramp.
-        want = -self.plan.brake_decel if t >= self.plan.brake_start else 0.0
-        step_a = self.profile.brake_jerk * dt
-        accel = float(np.clip(want, s.accel - step_a, s.accel + step_a))
+        braking = t >= self.plan.brake_start
+        steering = t >= self.plan.steer_start
+        if not self.stopped and self.first_action is None and (braking or steering):
+            self.first_action = round(t, 10)
+        if self.stopped:
+            want, jerk = -friction, 200.0
+        else:
+            want, jerk = (-self.plan.brake_decel if braking else 0.0), self.profile.brake_jerk
+        accel = float(np.clip(want, s.accel - jerk * dt, s.accel + jerk * dt))
         accel = max(accel, -friction)
-        # Lateral: pure pursuit on the lane path, shifted once steering starts.
-        offset = self.plan.steer_side * self.lane_width if t >= self.plan.steer_start else 0.0
-        s_now, _, _ = self.path.project(s.x, s.y)
-        look = max(6.0, 0.9 * s.speed)
-        gx, gy = self.path.point_at(s_now + look, offset)
-        alpha = math.atan2(gy - s.y, gx - s.x) - s.heading
-        alpha = math.atan2(math.sin(alpha), math.cos(alpha))
-        kappa = 2.0 * math.sin(alpha) / look
-        lat_cap = min(self.profile.lat_accel, math.sqrt(max(friction**2 - accel**2, 0.0)))
-        v = max(s.speed, 0.1)
-        kappa = float(np.clip(kappa, -lat_cap / v**2, lat_cap / v**2))
-        steer_want = float(np.clip(math.atan(kappa * self.wheelbase), -0.5, 0.5))
+        if self.stopped:
+            steer_want = 0.0
+        else:
+            # Lateral: pure pursuit on the lane path, at the held offset, then shifted.
+            offset = self.plan.steer_side * self.lane_width if steering else self.hold_offset
+            s_now, _, _ = self.path.project(s.x, s.y)
+            look = max(6.0, 0.9 * s.speed)
+            gx, gy = self.path.point_at(s_now + look, offset)
+            alpha = math.atan2(gy - s.y, gx - s.x) - s.heading
+            alpha = math.atan2(math.sin(alpha), math.cos(alpha))
+            kappa = 2.0 * math.sin(alpha) / look
+            lat_cap = min(self.profile.lat_accel, math.sqrt(max(friction**2 - accel**2, 0.0)))
+            v = max(s.speed, 0.1)
+            kappa = float(np.clip(kappa, -lat_cap / v**2, lat_cap / v**2))
+            steer_want = float(np.clip(math.atan(kappa * self.wheelbase), -0.5, 0.5))
         step_d = self.profile.steer_rate * dt
         s.steer = float(np.clip(steer_want, s.steer - step_d, s.steer + step_d))
         # Integrate (speed never negative: a braking car stops, it does not reverse).

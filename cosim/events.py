@@ -53,6 +53,27 @@ def first_sustained(mask: np.ndarray, hold: int) -> int | None:
     return None
 
 
+STEER_START_SPEED = 0.2
+"""Lateral speed (m/s) that dates the start of the lateral movement leading to a steer."""
+
+
+def steering_start(lateral: np.ndarray, dt: float = 0.05) -> int | None:
+    """First frame of the lateral movement that takes the offset past `STEER_THRESHOLD`.
+
+    The crossing itself comes late (0.5 m of motion); braking is dated at its 3 m/s^2 onset,
+    so steering is dated back to where its lateral speed first exceeded `STEER_START_SPEED`,
+    or the two actions of a combined manoeuvre would be ordered by their thresholds.
+    """
+    cross = first_sustained(np.abs(lateral - lateral[0]) > STEER_THRESHOLD, 1)
+    if cross is None:
+        return None
+    speed = np.abs(np.diff(lateral, prepend=lateral[0])) / dt
+    start = cross
+    while start > 0 and speed[start - 1] > STEER_START_SPEED:
+        start -= 1
+    return start
+
+
 def maneuver_label(accel: np.ndarray, lateral: np.ndarray) -> str:
     """Label the target's manoeuvre from its recorded motion after onset.
 
@@ -63,10 +84,11 @@ def maneuver_label(accel: np.ndarray, lateral: np.ndarray) -> str:
     Returns:
         `braking_only`, `steering_only`, `braking_then_steering`, `steering_then_braking` or
         `none`: braking is a deceleration above `BRAKE_THRESHOLD` held `HOLD_FRAMES`; steering
-        a deviation of the lateral offset from its onset value above `STEER_THRESHOLD`.
+        a deviation of the lateral offset from its onset value above `STEER_THRESHOLD`, dated
+        from the start of that movement (`steering_start`).
     """
     brake = first_sustained(accel <= -BRAKE_THRESHOLD, HOLD_FRAMES)
-    steer = first_sustained(np.abs(lateral - lateral[0]) > STEER_THRESHOLD, 1)
+    steer = steering_start(lateral)
     if brake is None and steer is None:
         return "none"
     if steer is None:

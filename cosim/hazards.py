@@ -17,15 +17,26 @@ threshold drawn per event: deceleration for `rear_end`, lateral offset from its 
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import libsumo
 import numpy as np
+import traci
 
+from cosim.drivers import G, VehicleLimits
 from cosim.roads import Path2D, RoadMap
 
 CONFLICT_TYPES = ("rear_end", "cut_in", "merge")
+
+TRACI_ERRORS = (libsumo.TraCIException, traci.TraCIException)
+"""What libsumo and TraCI raise when SUMO refuses a command."""
+
+POST_CONTACT_DECEL = VehicleLimits().mu * G
+"""After a collision every vehicle involved brakes at the friction limit (m/s^2)."""
+SPEED_MODE_PHYSICAL_BRAKE = 30  # no safe-speed check, but deceleration bounded by decel
 
 SPEED_MODE_DEFAULT = 31
 SPEED_MODE_UNSAFE = 0  # no safe-speed, acceleration, deceleration or right-of-way checks
@@ -158,7 +169,7 @@ class Hazard:
 
     Attributes:
         onset: True from the step its behaviour crossed the threshold.
-        done: True once its manoeuvre is over (it may still be held until the event ends).
+        stopped: True after a collision: it brakes at the friction limit until it stands.
     """
 
     conflict_type: str
@@ -169,6 +180,7 @@ class Hazard:
         self.rng = rng
         self.onset = False
         self.released = False
+        self.stopped = False
         self._speed_mode = int(api.vehicle.getSpeedMode(vehicle_id))
         self._lc_mode = int(api.vehicle.getLaneChangeMode(vehicle_id))
         self._route = remaining_route(api, vehicle_id)
@@ -180,9 +192,8 @@ class Hazard:
         raise NotImplementedError
 
     def stop(self) -> None:
-        """After a collision: stand still where it is until removed."""
-        self.api.vehicle.setSpeedMode(self.vehicle_id, SPEED_MODE_UNSAFE)
-        self.api.vehicle.setSpeed(self.vehicle_id, 0.0)
+        """After a collision: brake at the friction limit until it stands, then stay."""
+        self.stopped = True
 
     def release(self) -> None:
         """Give the vehicle back to SUMO with its safety checks restored."""
@@ -215,8 +226,11 @@ class RearEndHazard(Hazard):
 
     def step(self, dt: float) -> tuple[float, float, float] | None:
         """Brake (ramp), then hold speed; the onset is when deceleration passes the threshold."""
-        want = -self.decel if self.t < self.brake_time else 0.0
-        self.accel = float(np.clip(want, self.accel - self.jerk * dt, self.accel + self.jerk * dt))
+        if self.stopped:
+            want, jerk = -POST_CONTACT_DECEL, 200.0
+        else:
+            want, jerk = (-self.decel if self.t < self.brake_time else 0.0), self.jerk
+        self.accel = float(np.clip(want, self.accel - jerk * dt, self.accel + jerk * dt))
         self.speed = max(0.0, self.speed + self.accel * dt)
         if -self.accel >= self.threshold and self.speed > 0:
             self.onset = True
@@ -256,14 +270,22 @@ class LaneIntrusion(Hazard):
         self.t = 0.0
         self.accel = 0.0
         self.heading = heading
-        self.stopped = False
         self.x, self.y = x, y
 
     def step(self, dt: float) -> tuple[float, float, float] | None:
         """Advance along the target's lane, closing the lateral offset to 0."""
         if self.stopped:
-            move_to(self.api, self.vehicle_id, self.x, self.y, self.heading, self.length, 0.0)
-            return 0.0, 0.0, 0.0
+            # Straight on along its heading, braking at the friction limit until it stands.
+            new_speed = max(0.0, self.speed - POST_CONTACT_DECEL * dt)
+            self.accel = (new_speed - self.speed) / dt
+            step = 0.5 * (self.speed + new_speed) * dt
+            self.speed = new_speed
+            self.x += step * math.cos(self.heading)
+            self.y += step * math.sin(self.heading)
+            move_to(
+                self.api, self.vehicle_id, self.x, self.y, self.heading, self.length, self.speed
+            )
+            return self.speed, self.accel, 0.0
         self.t += dt
         tau = min(self.t / self.duration, 1.0)
         d = self.d0 * (1.0 - (10 * tau**3 - 15 * tau**4 + 6 * tau**5))
@@ -286,9 +308,13 @@ class LaneIntrusion(Hazard):
         move_to(self.api, self.vehicle_id, x, y, heading, self.length, self.speed)
         return self.speed, self.accel, yaw_rate
 
-    def stop(self) -> None:
-        """After a collision: stand still where it is, as it is."""
-        self.stopped = True
+
+def brake_to_stop(api: Any, vid: str) -> None:
+    """A SUMO-driven vehicle in a collision brakes at the friction limit until it stands."""
+    api.vehicle.setSpeedMode(vid, SPEED_MODE_PHYSICAL_BRAKE)
+    api.vehicle.setDecel(vid, POST_CONTACT_DECEL)
+    api.vehicle.setEmergencyDecel(vid, POST_CONTACT_DECEL)
+    api.vehicle.setSpeed(vid, 0.0)
 
 
 def move_to(
@@ -322,5 +348,10 @@ def restore_route(api: Any, vid: str, remaining: list[str]) -> None:
     mapped elsewhere (a junction, a ramp), SUMO keeps the route it has.
     """
     edge = api.vehicle.getRoadID(vid)
-    if edge in remaining:
-        api.vehicle.setRoute(vid, remaining[remaining.index(edge) :])
+    if edge not in remaining:
+        return
+    rest = remaining[remaining.index(edge) :]
+    route = [e for i, e in enumerate(rest) if i == 0 or e != rest[i - 1]]
+    # SUMO may refuse (no connection from where it stands): it then keeps the route it has.
+    with contextlib.suppress(*TRACI_ERRORS):
+        api.vehicle.setRoute(vid, route)

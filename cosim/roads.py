@@ -130,15 +130,18 @@ class RoadMap:
     def path_ahead(
         self, lane_id: str, route: list[str] | None = None, ahead: float = 250.0
     ) -> Path2D:
-        """The centreline from the start of `lane_id` on, at least `ahead` m long if possible.
+        """The centreline from the start of `lane_id` on, to `ahead` m past its end if possible.
 
         Follows `route` edges where given, else the first connection SUMO lists.
         """
         points = [self.lanes[lane_id].shape]
         total = _polyline_length(points[-1])
+        # `ahead` counts from the end of the first lane: a vehicle anywhere on it still has
+        # that much road in front of it.
+        need = total + ahead
         current = lane_id
         route = route or []
-        while total < ahead:
+        while total < need:
             options = self._next.get(current, [])
             if not options:
                 break

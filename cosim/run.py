@@ -120,8 +120,9 @@ def run(
         extra_args=config.extra_sumo_args,
     )
     t0 = time.perf_counter()
+    recorder = TrajectoryRecorder(out / "trajectories.parquet")
     try:
-        with sim, TrajectoryRecorder(out / "trajectories.parquet") as recorder:
+        with sim, recorder:
             for _ in range(n_steps):
                 frame = sim.step()
                 recorder.add(frame)
@@ -134,6 +135,7 @@ def run(
                     progress(sim.time, time.perf_counter() - t0)
     except KeyboardInterrupt:
         summary.interrupted = True
+        recorder.close()  # idempotent: publishes what was recorded
     summary.wall_time = time.perf_counter() - t0
     summary.simulated_time = summary.steps * sim.dt
     summary.real_time_factor = summary.simulated_time / max(summary.wall_time, 1e-9)

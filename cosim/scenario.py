@@ -43,6 +43,7 @@ from cosim.hazards import (
     HazardParams,
     LaneIntrusion,
     RearEndHazard,
+    brake_to_stop,
     find_candidates,
     merge_lanes,
     move_to,
@@ -258,7 +259,10 @@ class HazardRunner:
             if recorder is not None:
                 recorder.close()
             write_table(
-                self.out / "events.parquet", pa.Table.from_pylist(self.event_rows, schema=EVENTS)
+                self.out / "events.parquet",
+                pa.Table.from_pylist(
+                    sorted(self.event_rows, key=lambda r: int(r["event_id"])), schema=EVENTS
+                ),
             )
         s = self.summary
         s.wall_time = time.perf_counter() - t0
@@ -316,6 +320,7 @@ class HazardRunner:
                 pick = rows[int(np.argmax(d))]
             else:
                 pick = rows[int(self.rng.integers(len(rows)))]
+            self._release_keep_right(slot)
             slot.vehicle_id = frame.vehicle_id[pick]
             slot.seen_since = frame.step
             slot.wanted = None
@@ -324,7 +329,7 @@ class HazardRunner:
 
     def _on_main_road(self, lane_id: str) -> bool:
         lane = self.road.lanes.get(lane_id)
-        if lane is None or lane.internal:
+        if lane is None or lane.internal or lane_id in self.merge_from:
             return False
         return not self.main_edges or lane.edge_id in self.main_edges
 
@@ -340,7 +345,7 @@ class HazardRunner:
             return
         if lane.edge_id in self.merge_approach:
             wanted_index = 0
-        elif any(m.startswith(lane.edge_id + "_") for m in self.merge_from):
+        elif any(self.road.lanes[m].edge_id == lane.edge_id for m in self.merge_from):
             wanted_index = 1
         else:
             self._release_keep_right(slot)
@@ -492,8 +497,13 @@ class HazardRunner:
             # its reaction time has passed, then acts.
             ev.driver = self._driver(ev, frame, ti, t)
             ev.target_route = remaining_route(self.api, ev.target_id)
-        if ev.collision_time is None and t < 5.0:
-            self._check_contact(ev, frame, index, t)
+        if t < 5.0:
+            if not ev.sumo_contact:
+                ev.sumo_contact = any(
+                    ev.target_id in (c.collider, c.victim) for c in self.sim.collisions
+                )
+            if ev.collision_time is None:
+                self._check_contact(ev, frame, index, t)
         if frame.step - ev.onset_step == WINDOW_AFTER - 1:
             self._finish(ev, tracks)
 
@@ -534,10 +544,6 @@ class HazardRunner:
             <= 0.5 * (frame.length + frame.length[ti]) + 1.0
         )
         near = near[near != ti]
-        if ev.sumo_contact is False:
-            ev.sumo_contact = any(
-                ev.target_id in (c.collider, c.victim) for c in self.sim.collisions
-            )
         if near.size == 0:
             return
         hit = risk.boxes_overlap(_box(frame, ti)[None, :], _box(frame, near))
@@ -550,22 +556,24 @@ class HazardRunner:
         ev.collision_time = round(t, 10)
         ev.collision_partner = frame.vehicle_id[j]
         ev.collision_rel_speed = float(np.hypot(*(vt - vp)))
-        # Vehicles in a collision stop where they are and are removed after the window.
+        # Vehicles in a collision brake to a stop and are removed after the window.
         partner = frame.vehicle_id[j]
         ev.crashed.update((ev.target_id, partner))
         self.busy.update(ev.crashed)
         if ev.driver is not None:
             ev.driver.stopped = True
-        if partner == ev.hazard.vehicle_id:
-            ev.hazard.stop()
-        else:
-            for other in self.active:  # the partner may be another event's target
-                if other.target_id == partner and other.driver is not None:
-                    other.driver.stopped = True
-                    break
-            else:
-                self.api.vehicle.setSpeedMode(partner, 0)
-                self.api.vehicle.setSpeed(partner, 0.0)
+        self._stop_vehicle(partner)
+
+    def _stop_vehicle(self, vid: str) -> None:
+        """Make a vehicle in a collision brake to a stop, whoever drives it."""
+        for ev in self.active:
+            if ev.target_id == vid and ev.driver is not None:
+                ev.driver.stopped = True
+                return
+            if ev.hazard.vehicle_id == vid:
+                ev.hazard.stop()
+                return
+        brake_to_stop(self.api, vid)
 
     def _command(self, ev: ActiveEvent) -> None:
         kin = ev.hazard.step(STEP)
@@ -599,31 +607,37 @@ class HazardRunner:
             "collision_partner": ev.collision_partner,
             "collision_rel_speed": ev.collision_rel_speed,
             "maneuver": label, "driver_profile": ev.profile.name,
-            "reaction_time": ev.plan.reaction_time if ev.driver is not None else None,
+            "reaction_time": ev.driver.first_action if ev.driver is not None else None,
         })  # fmt: skip
         s = self.summary
         s.events += 1
         _count(s.by_conflict, ev.conflict_type)
         _count(s.by_collision, collision_bin(ev.collision_time))
         _count(s.by_maneuver, label)
-        if ev.collision_time is not None:
-            if ev.sumo_contact:
-                s.sumo_agrees += 1
-            else:
-                s.sumo_disagrees += 1
+        if (ev.collision_time is not None) == ev.sumo_contact:
+            s.sumo_agrees += 1
+        else:
+            s.sumo_disagrees += 1
         self._close(ev)
 
     def _label(self, frames: list[Frame], ev: ActiveEvent) -> str:
-        after = frames[WINDOW_BEFORE:]
+        """The manoeuvre from the target's motion between onset and contact (or window end).
+
+        What a vehicle does after a contact (braking to a stop) is no evasive manoeuvre.
+        """
+        end = WINDOW
+        if ev.collision_time is not None:
+            end = WINDOW_BEFORE + round(ev.collision_time / STEP)
+        after = frames[WINDOW_BEFORE:end]
         accel, xy = [], []
         for f in after:
             if ev.target_id in f.vehicle_id:
                 i = f.vehicle_id.index(ev.target_id)
                 accel.append(f.accel[i])
                 xy.append((f.x[i], f.y[i]))
-        if not xy or ev.onset_lane not in self.road.lanes:
+        if not xy or ev.driver is None:
             return "none"
-        path = self.road.path_ahead(ev.onset_lane, None)
+        path = ev.driver.path  # the target's lane at onset, along its route
         lateral = np.array([path.project(x, y)[1] for x, y in xy])
         return maneuver_label(np.array(accel), lateral)
 
@@ -632,23 +646,41 @@ class HazardRunner:
         self._close(ev)
 
     def _close(self, ev: ActiveEvent) -> None:
-        """Hand the vehicles back to SUMO (or remove crashed ones) and free the target."""
-        ev.hazard.release()
+        """Hand the event's vehicles back to SUMO, remove crashed ones, free the target.
+
+        A vehicle another active event still drives (its target or hazard, or one it crashed
+        into) is left to that event; crashed vehicles are removed once no event uses them.
+        """
+        self.active.remove(ev)
+        in_use = self._in_use()
         alive = set(self.api.vehicle.getIDList())
-        if ev.target_id in alive and ev.target_id not in ev.crashed:
-            self.api.vehicle.setSpeed(ev.target_id, -1)
+        hazard = ev.hazard.vehicle_id
+        if hazard not in ev.crashed and hazard not in in_use:
+            ev.hazard.release()
+        target = ev.target_id
+        if target in alive and target not in ev.crashed and target not in in_use:
+            self.api.vehicle.setSpeed(target, -1)
             if ev.target_route:
-                restore_route(self.api, ev.target_id, ev.target_route)
-        for vid in ev.crashed:
+                restore_route(self.api, target, ev.target_route)
+        self.to_remove.update(ev.crashed)
+        for vid in sorted(self.to_remove - in_use):
             if vid in alive:
                 self.sim.remove_vehicle(vid)
-        self.active.remove(ev)
-        self.busy.difference_update({ev.target_id, ev.hazard.vehicle_id, *ev.crashed})
+        self.to_remove &= in_use
+        self.busy = in_use | self.to_remove
         slot = self.slots[ev.slot]
         slot.ready_at = self.sim.time + self.p.cooldown
-        if ev.target_id in ev.crashed:
+        if target in ev.crashed:
+            self._release_keep_right(slot)
             slot.vehicle_id = None
             slot.seen_since = None
+
+    def _in_use(self) -> set[str]:
+        """Vehicles the active events drive or hold."""
+        used: set[str] = set()
+        for ev in self.active:
+            used.update((ev.target_id, ev.hazard.vehicle_id, *ev.crashed))
+        return used
 
 
 def _count(d: dict[str, int], key: str) -> None:

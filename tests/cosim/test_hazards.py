@@ -51,20 +51,31 @@ def test_staged_conflict_produces_its_label(conflict: str, tmp_path: Path) -> No
 
 
 def test_staged_rear_end_without_reaction_collides(tmp_path: Path) -> None:
-    events, _, summary = staged_run("rear_end", tmp_path, NO_REACTION)
+    events, tracks, summary = staged_run("rear_end", tmp_path, NO_REACTION)
     assert events["collision"] == [True]
     assert events["collision_partner"] == ["intruder"]
     assert 0.0 < events["collision_time"][0] <= 5.0
     assert events["collision_rel_speed"][0] > 3.0
-    assert events["reaction_time"] == [pytest.approx(1e3)] or events["maneuver"] == ["none"]
+    assert events["reaction_time"] == [None]  # the driver never acted
     assert events["maneuver"] == ["none"]
     # SUMO saw the same contact as the footprints.
     assert summary.sumo_agrees == 1 and summary.sumo_disagrees == 0
+    # After the contact both brake to a stop within friction, not in one step.
+    roles = np.asarray(tracks["role"])
+    frames = np.asarray(tracks["frame"])
+    for role in ("target", "hazard"):
+        sel = roles == role
+        order = np.argsort(frames[sel])
+        speed = np.asarray(tracks["speed"])[sel][order]
+        contact = 100 + round(events["collision_time"][0] / 0.05)
+        assert np.all(np.diff(speed[contact:]) >= -0.9 * 9.81 * 0.05 - 1e-6), role
+        assert speed[-1] < 0.5 * speed[contact]
 
 
 def test_staged_rear_end_with_early_strong_braking_does_not_collide(tmp_path: Path) -> None:
-    events, tracks, _ = staged_run("rear_end", tmp_path, EARLY_BRAKER)
+    events, tracks, summary = staged_run("rear_end", tmp_path, EARLY_BRAKER)
     assert events["collision"] == [False]
+    assert summary.sumo_agrees == 1  # SUMO saw no contact either
     assert events["collision_time"] == [None] and events["collision_partner"] == [None]
     assert events["maneuver"] == ["braking_only"]
     assert events["reaction_time"][0] == pytest.approx(0.3)
