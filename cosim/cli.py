@@ -56,6 +56,9 @@ def run_command(
         typer.Option(help="Record this many hazard events (else a free-flow recording).", min=1),
     ] = None,
     targets: Annotated[int, typer.Option(help="Target vehicles whose drivers react.", min=1)] = 4,
+    first_event_id: Annotated[
+        int, typer.Option(help="With --hazards: number events from here.", min=0, hidden=True)
+    ] = 0,
     no_hazard_timeout: Annotated[
         float,
         typer.Option(
@@ -106,7 +109,17 @@ def run_command(
         console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
     if hazards is not None:
         _run_hazards(
-            spec, out_dir, hazards, targets, duration, seed, scale, backend, gui, no_hazard_timeout
+            spec,
+            out_dir,
+            hazards,
+            targets,
+            duration,
+            seed,
+            scale,
+            backend,
+            gui,
+            no_hazard_timeout,
+            first_event_id,
         )
         return
     duration = 600.0 if duration is None else duration
@@ -154,6 +167,7 @@ def _run_hazards(
     backend: str,
     gui: bool,
     no_hazard_timeout: float,
+    first_event_id: int,
 ) -> None:
     from dataclasses import replace
 
@@ -165,6 +179,7 @@ def _run_hazards(
         targets=targets,
         max_time=duration or 0.0,
         hazard=replace(HazardParams(), no_hazard_timeout=no_hazard_timeout),
+        first_event_id=first_event_id,
         seed=seed,
         scale=scale,
         backend="traci" if gui else backend,  # type: ignore[arg-type]
@@ -200,6 +215,60 @@ def _run_hazards(
         raise typer.Exit(130)
     if summary.events < hazards:
         fail(f"stopped after {summary.events} of {hazards} events: {summary.stopped_reason}")
+
+
+@app.command("dataset")
+def dataset_command(
+    out: Annotated[Path, typer.Option(help="Dataset folder (shards + manifest.json).")],
+    events: Annotated[int, typer.Option(help="Events in the whole dataset.", min=1)],
+    nets: Annotated[
+        str, typer.Option(help="Comma-separated bundled networks, taken in turn per shard.")
+    ] = "ring_merge,highway_merge,curved_road,urban_intersection",
+    workers: Annotated[int, typer.Option(help="Parallel SUMO processes.", min=1)] = 2,
+    seed: Annotated[int, typer.Option(help="Base seed; shard seeds derive from it.")] = 0,
+    events_per_shard: Annotated[int, typer.Option(help="Events per shard (run).", min=1)] = 200,
+    holdout_net: Annotated[
+        str | None, typer.Option(help="Keep this network's events out of train/val/test.")
+    ] = None,
+) -> None:
+    """Generate a dataset: hazard runs in parallel processes, one shard each, a manifest.
+
+    Rerun with the same arguments to finish an interrupted dataset: complete shards are kept.
+    """
+    from cosim.dataset import build
+
+    names = [n.strip() for n in nets.split(",") if n.strip()]
+    for name in names:
+        if name not in netlib.bundled_names():
+            fail(f"unknown network {name!r}; bundled: {', '.join(netlib.bundled_names())}", 2)
+    if holdout_net is not None and holdout_net not in names:
+        fail(f"--holdout-net {holdout_net!r} is not one of --nets", 2)
+    columns = (
+        TextColumn("[bold]dataset"),
+        BarColumn(),
+        TextColumn("{task.completed:>6.0f}/{task.total:.0f} events"),
+        TextColumn("{task.fields[running]} shards running"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as bar:
+        task = bar.add_task("dataset", total=events, running=0)
+
+        def progress(done: int, running: int) -> None:
+            bar.update(task, completed=done, running=running)
+
+        try:
+            manifest = build(
+                out, names, events, workers, seed, events_per_shard, holdout_net, progress
+            )
+        except RuntimeError as err:
+            fail(str(err))
+    split, shards = manifest["split"], manifest["shards"]
+    assert isinstance(split, dict) and isinstance(shards, list)
+    console.print(
+        f"{events} events in {len(shards)} shards -> {out}/manifest.json; split: "
+        + ", ".join(f"{k} {len(v)}" for k, v in split.items()),
+        highlight=False,
+    )
 
 
 def main() -> None:

@@ -1,0 +1,195 @@
+"""`cosim dataset`: many hazard runs in parallel processes, one shard folder each, a manifest.
+
+Each shard is an ordinary `cosim run --hazards K` folder, simulated in its own process
+(libsumo allows one simulation per process), written to a hidden temporary folder and renamed
+into place when complete. The plan of shards (network, seed, first event id, event count) is a
+pure function of the arguments, so the same arguments give the same dataset whatever the worker
+count, and a rerun skips the shards that are complete. `manifest.json` is written last.
+
+Manifest (`DATASET_VERSION` 1):
+
+    {"version": 1, "nets": [...], "events": N, "seed": S, "holdout_net": null | name,
+     "shards": [{"path": "shard_0003", "net": ..., "seed": ..., "first_event_id": ...,
+                 "events": K, "files": {"events.parquet": sha256, ...}}],
+     "split": {"train": [ids], "val": [...], "test": [...], "holdout": [...]}}
+
+The split is by event id: sha256 of the id decides (80 % train, 10 % val, 10 % test), so it does
+not depend on shard boundaries; with `holdout_net` every event of that network goes to
+`holdout` and none to training.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from cosim.schema import write_text_atomic
+
+DATASET_VERSION = 1
+SHARD_FILES = ("events.parquet", "tracks.parquet", "lanes.parquet", "run.json")
+EVENT_ID_STRIDE = 1_000_000
+"""Shard i numbers its events from i * EVENT_ID_STRIDE: unique across the dataset."""
+
+
+@dataclass(frozen=True)
+class Shard:
+    """One planned run."""
+
+    index: int
+    net: str
+    seed: int
+    events: int
+
+    @property
+    def path(self) -> str:
+        """Folder name inside the dataset."""
+        return f"shard_{self.index:04d}"
+
+    @property
+    def first_event_id(self) -> int:
+        """Its first event id."""
+        return self.index * EVENT_ID_STRIDE
+
+
+def plan(nets: list[str], events: int, seed: int, per_shard: int) -> list[Shard]:
+    """Shards of at most `per_shard` events, networks taken in turn, seeds derived from `seed`."""
+    shards = []
+    left = events
+    i = 0
+    while left > 0:
+        n = min(per_shard, left)
+        shards.append(Shard(index=i, net=nets[i % len(nets)], seed=seed * 10_000 + i, events=n))
+        left -= n
+        i += 1
+    return shards
+
+
+def sha256(path: Path) -> str:
+    """Hex digest of a file."""
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def split_of(event_id: int) -> str:
+    """`train`, `val` or `test` for an event id (deterministic, independent of shards)."""
+    u = int(hashlib.sha256(str(event_id).encode()).hexdigest()[:8], 16) / 2**32
+    return "train" if u < 0.8 else "val" if u < 0.9 else "test"
+
+
+def shard_complete(folder: Path) -> bool:
+    """A shard folder is complete when every file is there and its run finished its events."""
+    if not all((folder / name).is_file() for name in SHARD_FILES):
+        return False
+    try:
+        summary = json.loads((folder / "run.json").read_text())["summary"]
+        wanted = json.loads((folder / "run.json").read_text())["config"]["hazards"]
+    except (ValueError, KeyError):
+        return False
+    return bool(summary["events"] == wanted)
+
+
+def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
+    """Simulate one shard in its own process; the folder appears only when complete."""
+    final = out / shard.path
+    tmp = out / f".{shard.path}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    cmd = [
+        sys.executable, "-m", "cosim", "run", "--net", shard.net, "--hazards", str(shard.events),
+        "--seed", str(shard.seed), "--first-event-id", str(shard.first_event_id),
+        "--backend", backend, "--out", str(tmp),
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"shard {shard.path} ({shard.net}, seed {shard.seed}) failed: {tail}")
+    os.replace(tmp, final)
+    return final
+
+
+ProgressFn = Callable[[int, int], None]
+"""Called with (events in complete shards, shards running)."""
+
+
+def build(
+    out: Path,
+    nets: list[str],
+    events: int,
+    workers: int,
+    seed: int = 0,
+    per_shard: int = 200,
+    holdout_net: str | None = None,
+    progress: ProgressFn | None = None,
+) -> dict[str, object]:
+    """Make (or finish) the dataset in `out` and return its manifest."""
+    if holdout_net is not None and holdout_net not in nets:
+        raise ValueError(f"--holdout-net {holdout_net} is not among --nets {','.join(nets)}")
+    out.mkdir(parents=True, exist_ok=True)
+    shards = plan(nets, events, seed, per_shard)
+    todo = [s for s in shards if not shard_complete(out / s.path)]
+    done_events = sum(s.events for s in shards if s not in todo)
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        running: dict[Future[Path], Shard] = {pool.submit(run_shard, s, out): s for s in todo}
+        if progress is not None:
+            progress(done_events, min(len(running), workers))
+        while running:
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                shard = running.pop(fut)
+                fut.result()  # raises the shard's error
+                done_events += shard.events
+            if progress is not None:
+                progress(done_events, min(len(running), workers))
+    manifest = make_manifest(out, shards, nets, events, seed, holdout_net)
+    manifest["wall_time"] = time.perf_counter() - t0
+    write_text_atomic(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
+    return manifest
+
+
+def make_manifest(
+    out: Path,
+    shards: list[Shard],
+    nets: list[str],
+    events: int,
+    seed: int,
+    holdout_net: str | None,
+) -> dict[str, object]:
+    """Checksums of every shard file and the split of every event id."""
+    split: dict[str, list[int]] = {"train": [], "val": [], "test": [], "holdout": []}
+    entries = []
+    for s in shards:
+        folder = out / s.path
+        ids = pq.read_table(folder / "events.parquet", columns=["event_id"])["event_id"]
+        for eid in ids.to_pylist():
+            split["holdout" if s.net == holdout_net else split_of(eid)].append(eid)
+        entries.append(
+            {
+                **asdict(s),
+                "path": s.path,
+                "first_event_id": s.first_event_id,
+                "files": {name: sha256(folder / name) for name in SHARD_FILES},
+            }
+        )
+    return {
+        "version": DATASET_VERSION,
+        "nets": nets,
+        "events": events,
+        "seed": seed,
+        "holdout_net": holdout_net,
+        "shards": entries,
+        "split": {k: sorted(v) for k, v in split.items()},
+    }

@@ -1,0 +1,99 @@
+"""`cosim dataset`: parallel shards, manifest with checksums, deterministic split, resume."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from cosim.dataset import plan, sha256, split_of
+from tests.conftest import run_cli
+
+ARGS = ["--nets", "highway_merge,urban_intersection", "--events", "6", "--events-per-shard", "3"]
+
+
+def test_plan_is_a_function_of_the_arguments() -> None:
+    shards = plan(["a", "b"], 7, seed=2, per_shard=3)
+    assert [(s.net, s.events, s.path) for s in shards] == [
+        ("a", 3, "shard_0000"), ("b", 3, "shard_0001"), ("a", 1, "shard_0002"),
+    ]  # fmt: skip
+    assert len({s.seed for s in shards}) == 3
+    assert len({s.first_event_id for s in shards}) == 3
+    assert plan(["a", "b"], 7, seed=2, per_shard=3) == shards
+
+
+def test_split_is_deterministic_and_near_80_10_10() -> None:
+    splits = [split_of(i) for i in range(10_000)]
+    assert splits == [split_of(i) for i in range(10_000)]
+    assert abs(splits.count("train") / 10_000 - 0.8) < 0.02
+    assert abs(splits.count("test") / 10_000 - 0.1) < 0.02
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ds") / "ds"
+    proc = run_cli("dataset", "--out", str(out), *ARGS, "--workers", "2", "--seed", "4")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+@pytest.mark.slow
+def test_manifest_lists_shards_checksums_and_a_complete_split(dataset: Path) -> None:
+    m = json.loads((dataset / "manifest.json").read_text())
+    assert m["version"] == 1 and len(m["shards"]) == 2
+    ids: list[int] = []
+    for shard in m["shards"]:
+        folder = dataset / shard["path"]
+        for name, digest in shard["files"].items():
+            assert sha256(folder / name) == digest
+        ids += pq.read_table(folder / "events.parquet")["event_id"].to_pylist()
+    assert len(ids) == 6 == len(set(ids))  # unique across the dataset
+    in_split = [i for part in m["split"].values() for i in part]
+    assert sorted(in_split) == sorted(ids)
+    assert not list(dataset.glob(".*"))  # no temporary shard left
+
+
+@pytest.mark.slow
+def test_rerun_keeps_complete_shards_and_rebuilds_a_missing_one(dataset: Path) -> None:
+    before = json.loads((dataset / "manifest.json").read_text())
+    first = dataset / before["shards"][0]["path"]
+    stamp = (first / "tracks.parquet").stat().st_mtime_ns
+    second = dataset / before["shards"][1]["path"]
+    tracks = pq.read_table(second / "tracks.parquet")
+    shutil.rmtree(second)
+    proc = run_cli("dataset", "--out", str(dataset), *ARGS, "--workers", "1", "--seed", "4")
+    assert proc.returncode == 0, proc.stderr
+    assert (first / "tracks.parquet").stat().st_mtime_ns == stamp  # not redone
+    assert pq.read_table(second / "tracks.parquet").equals(tracks)  # same content, 1 worker
+    after = json.loads((dataset / "manifest.json").read_text())
+    assert after["split"] == before["split"]
+
+
+@pytest.mark.slow
+def test_holdout_net_stays_out_of_training(tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    proc = run_cli(
+        "dataset", "--out", str(out), "--nets", "highway_merge,urban_intersection",
+        "--events", "4", "--events-per-shard", "2", "--holdout-net", "urban_intersection",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads((out / "manifest.json").read_text())
+    urban = next(s for s in m["shards"] if s["net"] == "urban_intersection")
+    ids = pq.read_table(out / urban["path"] / "events.parquet")["event_id"].to_pylist()
+    assert sorted(ids) == m["split"]["holdout"]
+    assert not set(ids) & set(m["split"]["train"] + m["split"]["val"] + m["split"]["test"])
+
+
+def test_bad_arguments(tmp_path: Path) -> None:
+    proc = run_cli("dataset", "--out", str(tmp_path / "d"), "--events", "4", "--nets", "nowhere")
+    assert proc.returncode == 2 and "nowhere" in proc.stderr
+    proc = run_cli(
+        "dataset", "--out", str(tmp_path / "d"), "--events", "4", "--nets", "ring_merge",
+        "--holdout-net", "curved_road",
+    )  # fmt: skip
+    assert proc.returncode == 2 and "holdout" in proc.stderr
+    proc = run_cli("dataset", "--out", str(tmp_path / "d"), "--events", "0")
+    assert proc.returncode == 2
