@@ -40,7 +40,7 @@ Point = tuple[float, float]
 # --------------------------------------------------------------------------------------------
 
 VTYPES: dict[str, dict[str, str]] = {
-    # A mid-size passenger car (VW Golf class: 4.3 m x 1.8 m).
+    # A compact/mid-size passenger car.
     "car": {
         "vClass": "passenger",
         "length": "4.5",
@@ -129,7 +129,7 @@ COMMON_NETCONVERT_OPTIONS = {
 
 
 # --------------------------------------------------------------------------------------------
-# A small in-memory description of one network, written out by `write_net`.
+# A small in-memory description of one network, turned into files by `render`.
 # --------------------------------------------------------------------------------------------
 
 
@@ -143,7 +143,6 @@ class Edge:
     type: str
     shape: list[Point]
     num_lanes: int | None = None
-    spread: str | None = None
 
 
 @dataclass
@@ -154,6 +153,7 @@ class Net:
     description: str
     types: list[dict[str, str]]
     nodes: dict[str, tuple[Point, str]] = field(default_factory=dict)
+    node_attrs: dict[str, dict[str, str]] = field(default_factory=dict)
     edges: list[Edge] = field(default_factory=list)
     connections: list[tuple[str, str, int, int]] = field(default_factory=list)
     netconvert_options: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -647,11 +647,29 @@ URBAN_ARM = 250.0
 URBAN_SPEED = 13.89
 """Urban speed limit (m/s, 50 km/h)."""
 
-URBAN_APPROACH_DEMAND = 500.0
+URBAN_APPROACH_DEMAND = 400.0
 """Demand per approach (veh/h at scale 1)."""
 
 URBAN_TURN_SHARES = {"right": 0.2, "straight": 0.6, "left": 0.2}
 """Share of each approach's demand by movement."""
+
+URBAN_CORNER_RADIUS = 10.0
+"""Kerb radius (m) of the junction's corners; netconvert's default of 4 m is too tight for
+buses and lorries turning off a four-lane street."""
+
+URBAN_SIGNAL_OPTIONS = {
+    # Each approach in turn gets a protected green for all its movements (split phasing): no
+    # left-turner waits inside the junction for a gap in oncoming traffic. 120 s cycle: 25 s
+    # green, 3 s yellow and 2 s all-red per approach, so a lorry still turning clears the
+    # junction before the next approach starts.
+    "tls_building": {"tls.layout": "incoming", "tls.cycle.time": "120", "tls.allred.time": "2"},
+    "junctions": {
+        **COMMON_NETCONVERT_OPTIONS["junctions"],
+        # Waiting positions inside the junction sized for the widest vehicle (a 2.55 m lorry).
+        "internal-junctions.vehicle-width": "2.55",
+    },
+}
+"""netconvert options of the urban intersection on top of COMMON_NETCONVERT_OPTIONS."""
 
 URBAN_ARMS: dict[str, Point] = {
     "north": (0.0, URBAN_ARM),
@@ -669,7 +687,7 @@ def urban_intersection() -> Net:
         description=(
             "Signalised four-way intersection of two-way streets, two lanes each way, "
             f"{URBAN_ARM:.0f} m arms, 50 km/h; right turns from the right lane, left turns from "
-            "the left lane."
+            "the left lane; each approach in turn has a protected green (120 s cycle)."
         ),
         types=[
             {
@@ -680,9 +698,10 @@ def urban_intersection() -> Net:
                 "width": f"{URBAN_LANE_WIDTH}",
             },
         ],
-        netconvert_options=COMMON_NETCONVERT_OPTIONS,
+        netconvert_options={**COMMON_NETCONVERT_OPTIONS, **URBAN_SIGNAL_OPTIONS},
     )
     net.nodes["centre"] = ((0.0, 0.0), "traffic_light")
+    net.node_attrs["centre"] = {"radius": f"{URBAN_CORNER_RADIUS}"}
     order = list(URBAN_ARMS)  # clockwise from north
     for arm, pos in URBAN_ARMS.items():
         net.nodes[arm] = (pos, "dead_end")
@@ -745,17 +764,15 @@ def _xml(root: str, xsd: str, lines: Sequence[str]) -> str:
 def render(net: Net) -> dict[str, str]:
     """Return the text of every file of `net`, keyed by file name."""
     n = net.name
-    nodes = [
-        f'    <node id="{nid}" x="{fmt(x)}" y="{fmt(y)}" type="{kind}"/>'
-        for nid, ((x, y), kind) in net.nodes.items()
-    ]
+    nodes = []
+    for nid, ((x, y), kind) in net.nodes.items():
+        extra = "".join(f' {k}="{v}"' for k, v in net.node_attrs.get(nid, {}).items())
+        nodes.append(f'    <node id="{nid}" x="{fmt(x)}" y="{fmt(y)}" type="{kind}"{extra}/>')
     edges = []
     for e in net.edges:
         attrs = f'id="{e.id}" from="{e.src}" to="{e.dst}" type="{e.type}"'
         if e.num_lanes is not None:
             attrs += f' numLanes="{e.num_lanes}"'
-        if e.spread is not None:
-            attrs += f' spreadType="{e.spread}"'
         edges.append(f'    <edge {attrs} shape="{shape_attr(e.shape)}"/>')
     cons = [
         f'    <connection from="{a}" to="{b}" fromLane="{fl}" toLane="{tl}"/>'

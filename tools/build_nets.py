@@ -154,6 +154,10 @@ class TrafficStats:
     main_min: float
     main_mean: float
     main_max: float
+    main_first: float
+    """Mean on the main edges over the first third of the counted time."""
+    main_last: float
+    """Mean on the main edges over the last third: close to `main_first` when density is stable."""
     backlog_max: int
     """Most vehicles waiting at once to be inserted (SUMO's `waiting`)."""
     backlog_end: int
@@ -243,6 +247,8 @@ def run_traffic(
             main_min=min(main),
             main_mean=statistics.fmean(main),
             main_max=max(main),
+            main_first=statistics.fmean(main[: max(1, len(main) // 3)]),
+            main_last=statistics.fmean(main[-max(1, len(main) // 3) :]),
             backlog_max=max(backlog),
             backlog_end=backlog[-1],
             max_waiting_s=max(waits, default=0.0),
@@ -269,15 +275,16 @@ def format_row(s: TrafficStats) -> str:
     return (
         f"| {s.name} | {s.scale:g} | {s.inserted} | {s.arrived} | {s.running_min} / "
         f"{s.running_mean:.0f} / {s.running_max} | {s.main_min:.0f} / {s.main_mean:.0f} / "
-        f"{s.main_max:.0f} | {s.backlog_max} | {s.max_waiting_s:.0f} | {s.teleports} | "
-        f"{s.collisions} | {s.wall_s:.0f} |"
+        f"{s.main_max:.0f} | {s.main_first:.0f} → {s.main_last:.0f} | {s.backlog_max} | "
+        f"{s.max_waiting_s:.0f} | {s.teleports} | {s.collisions} | {s.wall_s:.0f} |"
     )
 
 
 TABLE_HEADER = (
     "| net | scale | inserted | arrived | running min / mean / max | on main edges min / mean / "
-    "max | insertion backlog max | longest standstill (s) | teleports | collisions | wall (s) |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|"
+    "max | main, first → last third | insertion backlog max | longest standstill (s) | teleports "
+    "| collisions | wall (s) |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- urban_intersection demand at scale 1: 500 veh/h per approach (20 % right, 60 % straight, 20 % left); the scale option of sumo multiplies it. -->
+<!-- urban_intersection demand at scale 1: 400 veh/h per approach (20 % right, 60 % straight, 20 % left); the scale option of sumo multiplies it. -->
 <routes xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/routes_file.xsd">
     <vTypeDistribution id="background">
         <vType id="car" probability="0.84" vClass="passenger" length="4.5" width="1.8" height="1.5" minGap="2.5" maxSpeed="50" accel="2.6" decel="4.5" emergencyDecel="9" sigma="0.5" tau="1.0" speedFactor="normc(1.0,0.1,0.7,1.3)" color="0.8,0.8,0.8"/>
@@ -19,16 +19,16 @@
     <route id="west_right" edges="west_in south_out"/>
     <route id="west_straight" edges="west_in east_out"/>
     <route id="west_left" edges="west_in north_out"/>
-    <flow id="north_right" type="background" route="north_right" begin="0" end="86400" period="exp(0.027778)" departLane="0" departSpeed="max"/>
-    <flow id="north_straight" type="background" route="north_straight" begin="0" end="86400" period="exp(0.083333)" departLane="best" departSpeed="max"/>
-    <flow id="north_left" type="background" route="north_left" begin="0" end="86400" period="exp(0.027778)" departLane="1" departSpeed="max"/>
-    <flow id="east_right" type="background" route="east_right" begin="0" end="86400" period="exp(0.027778)" departLane="0" departSpeed="max"/>
-    <flow id="east_straight" type="background" route="east_straight" begin="0" end="86400" period="exp(0.083333)" departLane="best" departSpeed="max"/>
-    <flow id="east_left" type="background" route="east_left" begin="0" end="86400" period="exp(0.027778)" departLane="1" departSpeed="max"/>
-    <flow id="south_right" type="background" route="south_right" begin="0" end="86400" period="exp(0.027778)" departLane="0" departSpeed="max"/>
-    <flow id="south_straight" type="background" route="south_straight" begin="0" end="86400" period="exp(0.083333)" departLane="best" departSpeed="max"/>
-    <flow id="south_left" type="background" route="south_left" begin="0" end="86400" period="exp(0.027778)" departLane="1" departSpeed="max"/>
-    <flow id="west_right" type="background" route="west_right" begin="0" end="86400" period="exp(0.027778)" departLane="0" departSpeed="max"/>
-    <flow id="west_straight" type="background" route="west_straight" begin="0" end="86400" period="exp(0.083333)" departLane="best" departSpeed="max"/>
-    <flow id="west_left" type="background" route="west_left" begin="0" end="86400" period="exp(0.027778)" departLane="1" departSpeed="max"/>
+    <flow id="north_right" type="background" route="north_right" begin="0" end="86400" period="exp(0.022222)" departLane="0" departSpeed="max"/>
+    <flow id="north_straight" type="background" route="north_straight" begin="0" end="86400" period="exp(0.066667)" departLane="best" departSpeed="max"/>
+    <flow id="north_left" type="background" route="north_left" begin="0" end="86400" period="exp(0.022222)" departLane="1" departSpeed="max"/>
+    <flow id="east_right" type="background" route="east_right" begin="0" end="86400" period="exp(0.022222)" departLane="0" departSpeed="max"/>
+    <flow id="east_straight" type="background" route="east_straight" begin="0" end="86400" period="exp(0.066667)" departLane="best" departSpeed="max"/>
+    <flow id="east_left" type="background" route="east_left" begin="0" end="86400" period="exp(0.022222)" departLane="1" departSpeed="max"/>
+    <flow id="south_right" type="background" route="south_right" begin="0" end="86400" period="exp(0.022222)" departLane="0" departSpeed="max"/>
+    <flow id="south_straight" type="background" route="south_straight" begin="0" end="86400" period="exp(0.066667)" departLane="best" departSpeed="max"/>
+    <flow id="south_left" type="background" route="south_left" begin="0" end="86400" period="exp(0.022222)" departLane="1" departSpeed="max"/>
+    <flow id="west_right" type="background" route="west_right" begin="0" end="86400" period="exp(0.022222)" departLane="0" departSpeed="max"/>
+    <flow id="west_straight" type="background" route="west_straight" begin="0" end="86400" period="exp(0.066667)" departLane="best" departSpeed="max"/>
+    <flow id="west_left" type="background" route="west_left" begin="0" end="86400" period="exp(0.022222)" departLane="1" departSpeed="max"/>
 </routes>
