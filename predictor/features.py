@@ -1,0 +1,176 @@
+"""Named feature layouts: every feature tensor's last axis is built from, and read by, name.
+
+A layout is an ordered tuple of field names; `stack` builds the tensor from a mapping of name
+to array and refuses a mapping that misses or adds a name, and `index` finds a field. Nothing
+in the package indexes a feature axis by a bare number.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from predictor._types import AnyArray
+
+
+@dataclass(frozen=True)
+class FieldLayout:
+    """The ordered fields of a feature axis.
+
+    Attributes:
+        name: what the layout describes (for error messages).
+        fields: the field names, in order along the feature axis.
+    """
+
+    name: str
+    fields: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if len(set(self.fields)) != len(self.fields):
+            raise ValueError(f"{self.name}: duplicate field names in {self.fields}")
+
+    def __len__(self) -> int:
+        return len(self.fields)
+
+    def index(self, field: str) -> int:
+        """Position of `field` on the feature axis.
+
+        Raises:
+            ValueError: `field` is not one of the layout's fields.
+        """
+        try:
+            return self.fields.index(field)
+        except ValueError:
+            raise ValueError(
+                f"{self.name} has no field {field!r}; fields: {', '.join(self.fields)}"
+            ) from None
+
+    def indices(self, *fields: str) -> list[int]:
+        """Positions of several fields, in the order given."""
+        return [self.index(f) for f in fields]
+
+    def stack(self, values: Mapping[str, AnyArray], dtype: type = np.float32) -> AnyArray:
+        """The feature tensor `(..., len(self))` from one array `(...)` per field.
+
+        Raises:
+            ValueError: a field is missing or an unknown name is given.
+        """
+        missing = [f for f in self.fields if f not in values]
+        extra = sorted(set(values) - set(self.fields))
+        if missing or extra:
+            raise ValueError(f"{self.name}: missing fields {missing}, unknown fields {extra}")
+        return np.stack([np.asarray(values[f], dtype=dtype) for f in self.fields], axis=-1)
+
+
+VEHICLE_TYPES: tuple[str, ...] = ("car", "heavy", "two_wheeler", "other")
+"""The vehicle type one-hot's categories."""
+
+_TYPE_OF_VCLASS: dict[str, str] = {
+    **dict.fromkeys(
+        (
+            "passenger",
+            "private",
+            "taxi",
+            "hov",
+            "evehicle",
+            "emergency",
+            "authority",
+            "army",
+            "vip",
+            "ignoring",
+            "custom1",
+            "custom2",
+            "delivery",
+        ),
+        "car",
+    ),
+    **dict.fromkeys(
+        ("truck", "trailer", "bus", "coach", "tram", "rail_urban", "subway", "rail"), "heavy"
+    ),
+    **dict.fromkeys(("rail_electric", "rail_fast", "container"), "heavy"),
+    **dict.fromkeys(("motorcycle", "moped", "bicycle", "scooter"), "two_wheeler"),
+    **dict.fromkeys(
+        ("pedestrian", "wheelchair", "cable_car", "ship", "aircraft", "drone"), "other"
+    ),
+}
+TYPE_OF_VCLASS: Mapping[str, str] = MappingProxyType(_TYPE_OF_VCLASS)
+"""Vehicle type category of every SUMO vehicle class (the classes of `risk.VCLASS_MASSES`)."""
+
+ROLES: tuple[str, ...] = ("target", "hazard", "background")
+"""The `role` values of `tracks.parquet`."""
+
+AGENT_LAYOUT = FieldLayout(
+    "agent features",
+    (
+        "x",  # position (m), agent frame
+        "y",
+        "heading_sin",  # heading relative to the target's heading at t0
+        "heading_cos",
+        "vx",  # velocity (m/s), agent frame
+        "vy",
+        "ax",  # longitudinal acceleration along the heading (m/s^2), agent frame
+        "ay",
+        "yaw_rate",  # rad/s, positive counter-clockwise
+        "length",  # m
+        "width",
+        *(f"type_{t}" for t in VEHICLE_TYPES),
+        *(f"role_{r}" for r in ROLES),
+        "time",  # s relative to the onset
+    ),
+)
+"""Per agent and history step. Rows of absent steps are all zero (see the valid mask)."""
+
+RISK_CHANNELS = FieldLayout("risk channels", ("p", "cost", "risk"))
+"""The paper's three risk channels (`shared/spec/risk.md` section 3), normalised by 999:
+for an agent (p_i, cost_i / 999, R_i / 999); for the target (max_i p_i, cost of the riskiest
+agent / 999, R_0 / 999). The cost channel is not capped."""
+
+RISK_LAYOUT = FieldLayout("risk features", (*RISK_CHANNELS.fields, "time"))
+"""Per agent and history step: the risk channels and the step's time (s relative to onset)."""
+
+MAP_LAYOUT = FieldLayout(
+    "map features",
+    (
+        "x",  # centreline point (m), agent frame
+        "y",
+        "dir_x",  # unit tangent of the lane at the point, agent frame
+        "dir_y",
+        "lane_width",  # m
+        "internal",  # 1 on a junction-internal lane
+    ),
+)
+"""Per polyline point."""
+
+FUTURE_LAYOUT = FieldLayout("future states", ("x", "y", "vx", "vy"))
+"""Ground-truth future per agent and future step, agent frame (m, m/s)."""
+
+COLLISION_GROUPS: tuple[str, ...] = (
+    "non_collision",
+    "collision_1s",
+    "collision_2s",
+    "collision_5s",
+)
+"""The paper's Table III groups by the target's collision time tc after onset:
+none within 5 s, tc <= 1 s, 1 < tc <= 2 s, 2 < tc <= 5 s (`shared/spec/metrics.md`)."""
+
+
+def collision_group(collision_time: float | None) -> int:
+    """Index into `COLLISION_GROUPS` of a collision time (s after onset; None: no collision)."""
+    if collision_time is None or not np.isfinite(collision_time):
+        return 0
+    if collision_time <= 1.0:
+        return 1
+    if collision_time <= 2.0:
+        return 2
+    return 3
+
+
+TRAJECTORY_LAYOUT = FieldLayout(
+    "predicted trajectory",
+    ("mu_x", "mu_y", "log_std_x", "log_std_y", "rho", "vx", "vy"),
+)
+"""Per future step of a predicted trajectory: the Gaussian of the position (mean in m,
+log-std of m, correlation) and the velocity (m/s), agent frame."""

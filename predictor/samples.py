@@ -1,0 +1,845 @@
+"""Agent-centric samples from the recorded tables: one per event, predicted at the onset.
+
+A sample is in the target's frame at t0 (origin at its footprint centre, x along its heading,
+y to its left). Agent index 0 is always the target; the others are the agents seen in the
+history, nearest first. Every feature tensor is built from the named layouts of
+`predictor.features`. Arrays of a sample set (E samples, N = `max_agents`,
+Th = `history_steps`, Tf = `future_steps`, M = `max_polylines`, P = `polyline_points`):
+
+| array | shape | dtype | what |
+|---|---|---|---|
+| agents | (E, N, Th, len(AGENT_LAYOUT)) | float32 | agent history features |
+| agents_valid | (E, N, Th) | bool | the agent is recorded at that step |
+| risk | (E, N, Th, len(RISK_LAYOUT)) | float32 | risk input R (row 0: the target's) |
+| map | (E, M, P, len(MAP_LAYOUT)) | float32 | lane centreline polylines |
+| map_valid | (E, M, P) | bool | the point exists |
+| future | (E, N, Tf, len(FUTURE_LAYOUT)) | float32 | ground-truth futures of the agents |
+| future_valid | (E, N, Tf) | bool | the agent is recorded at that future step |
+| future_risk | (E, Tf, len(RISK_CHANNELS)) | float32 | the target's future risk channels |
+| event_id | (E,) | int64 | |
+| group | (E,) | int64 | index into `COLLISION_GROUPS` |
+| origin | (E, 3) | float64 | the target's world x, y (m) and heading (rad) at t0 |
+| target_size | (E, 2) | float64 | the target's length and width (m) |
+
+The future risk is computed against every recorded vehicle (not only the N kept agents)
+following its ground-truth future, so it is the r_gt of `shared/spec/metrics.md`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+
+import risk
+from predictor._types import AnyArray, BoolArray, FloatArray, IntArray
+from predictor.config import TaskConfig
+from predictor.features import (
+    AGENT_LAYOUT,
+    COLLISION_GROUPS,
+    FUTURE_LAYOUT,
+    MAP_LAYOUT,
+    RISK_CHANNELS,
+    RISK_LAYOUT,
+    ROLES,
+    TYPE_OF_VCLASS,
+    VEHICLE_TYPES,
+    collision_group,
+)
+
+SAMPLES_FORMAT = 1
+"""Version of the sample arrays; part of the cache key, bump it when the conversion changes."""
+
+SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")
+"""Split names a manifest may hold."""
+
+EVENT_COLUMNS = ("event_id", "target_id", "collision_time")
+TRACK_COLUMNS = (
+    "event_id",
+    "frame",
+    "role",
+    "vehicle_id",
+    "x",
+    "y",
+    "heading",
+    "speed",
+    "accel",
+    "yaw_rate",
+    "length",
+    "width",
+    "vclass",
+)
+LANE_COLUMNS = ("lane_id", "centerline", "internal", "width")
+TABLE_FILES = ("events.parquet", "tracks.parquet", "lanes.parquet")
+
+
+@dataclass(frozen=True)
+class Samples:
+    """A set of E samples as stacked numpy arrays (see the module docstring for shapes)."""
+
+    agents: AnyArray
+    agents_valid: BoolArray
+    risk: AnyArray
+    map: AnyArray
+    map_valid: BoolArray
+    future: AnyArray
+    future_valid: BoolArray
+    future_risk: AnyArray
+    event_id: IntArray
+    group: IntArray
+    origin: FloatArray
+    target_size: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.event_id.shape[0])
+
+    def arrays(self) -> dict[str, AnyArray]:
+        """The arrays by name."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def subset(self, index: IntArray | BoolArray | Sequence[int]) -> Samples:
+        """The samples at `index` (integer positions or a boolean mask), in that order."""
+        idx = np.asarray(index)
+        return Samples(**{k: v[idx] for k, v in self.arrays().items()})
+
+    @staticmethod
+    def concat(parts: Sequence[Samples], task: TaskConfig) -> Samples:
+        """The samples of every part, in order; an empty set of `task`'s shapes if none."""
+        if not parts:
+            return empty_samples(task)
+        names = [f.name for f in fields(Samples)]
+        return Samples(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names})
+
+    def batch(
+        self, index: IntArray | Sequence[int], device: torch.device | str = "cpu", trim: bool = True
+    ) -> Batch:
+        """The samples at `index` as a `Batch` of tensors on `device`.
+
+        With `trim`, the agent axis N and the polyline axis M are cut to the most any sample
+        of the batch uses (agents and polylines fill each sample from index 0), which saves
+        most of the padding; nothing a sample holds is lost.
+        """
+        part = self.subset(np.asarray(index, dtype=np.int64))
+        if trim and len(part):
+            n = max(1, int(part.agents_valid.any(axis=2).sum(axis=1).max()))
+            m = max(1, int(part.map_valid.any(axis=2).sum(axis=1).max()))
+            part = part.trim(n, m)
+        return Batch.from_samples(part, device)
+
+    def trim(self, n_agents: int, n_polylines: int) -> Samples:
+        """The samples with only the first `n_agents` agents and `n_polylines` polylines."""
+        arrays = self.arrays()
+        for name in ("agents", "agents_valid", "risk", "future", "future_valid"):
+            arrays[name] = arrays[name][:, :n_agents]
+        for name in ("map", "map_valid"):
+            arrays[name] = arrays[name][:, :n_polylines]
+        return Samples(**arrays)
+
+
+@dataclass(frozen=True)
+class Batch:
+    """A batch of B samples as tensors: the `Samples` arrays with B in place of E.
+
+    Float arrays are float32 except `origin` and `target_size` (float64); masks are bool.
+    """
+
+    agents: torch.Tensor
+    agents_valid: torch.Tensor
+    risk: torch.Tensor
+    map: torch.Tensor
+    map_valid: torch.Tensor
+    future: torch.Tensor
+    future_valid: torch.Tensor
+    future_risk: torch.Tensor
+    event_id: torch.Tensor
+    group: torch.Tensor
+    origin: torch.Tensor
+    target_size: torch.Tensor
+
+    @staticmethod
+    def from_samples(samples: Samples, device: torch.device | str = "cpu") -> Batch:
+        """Tensors of every array of `samples`, on `device`."""
+        return Batch(
+            **{
+                k: torch.from_numpy(np.ascontiguousarray(v)).to(device)
+                for k, v in samples.arrays().items()
+            }
+        )
+
+    def __len__(self) -> int:
+        return int(self.event_id.shape[0])
+
+    def to(self, device: torch.device | str) -> Batch:
+        """The batch on `device`."""
+        return Batch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+
+    @property
+    def target_future(self) -> torch.Tensor:
+        """The target's ground-truth future positions `(B, Tf, 2)` (m, agent frame)."""
+        return self.future[:, 0, :, FUTURE_LAYOUT.indices("x", "y")]
+
+    @property
+    def target_future_valid(self) -> torch.Tensor:
+        """`(B, Tf)` bool."""
+        return self.future_valid[:, 0]
+
+
+def empty_samples(task: TaskConfig) -> Samples:
+    """A set of zero samples with `task`'s shapes."""
+    n, th, tf = task.max_agents, task.history_steps, task.future_steps
+    m, p = task.max_polylines, task.polyline_points
+    return Samples(
+        agents=np.zeros((0, n, th, len(AGENT_LAYOUT)), np.float32),
+        agents_valid=np.zeros((0, n, th), np.bool_),
+        risk=np.zeros((0, n, th, len(RISK_LAYOUT)), np.float32),
+        map=np.zeros((0, m, p, len(MAP_LAYOUT)), np.float32),
+        map_valid=np.zeros((0, m, p), np.bool_),
+        future=np.zeros((0, n, tf, len(FUTURE_LAYOUT)), np.float32),
+        future_valid=np.zeros((0, n, tf), np.bool_),
+        future_risk=np.zeros((0, tf, len(RISK_CHANNELS)), np.float32),
+        event_id=np.zeros((0,), np.int64),
+        group=np.zeros((0,), np.int64),
+        origin=np.zeros((0, 3), np.float64),
+        target_size=np.zeros((0, 2), np.float64),
+    )
+
+
+# ---------------------------------------------------------------- frames
+
+
+def to_agent_frame(xy: FloatArray, origin: FloatArray) -> FloatArray:
+    """World points `(..., 2)` into the frame of `origin` = (x, y, heading)."""
+    c, s = np.cos(origin[2]), np.sin(origin[2])
+    dx, dy = xy[..., 0] - origin[0], xy[..., 1] - origin[1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+def to_world_frame(xy: AnyArray, origin: AnyArray) -> FloatArray:
+    """Agent-frame points `(B, ..., 2)` back into the world, with `origin` `(B, 3)`."""
+    pts = np.asarray(xy, dtype=np.float64)
+    org = np.asarray(origin, dtype=np.float64)
+    shape = (org.shape[0],) + (1,) * (pts.ndim - 2)
+    c, s = np.cos(org[:, 2]).reshape(shape), np.sin(org[:, 2]).reshape(shape)
+    x, y = pts[..., 0], pts[..., 1]
+    return np.stack(
+        [c * x - s * y + org[:, 0].reshape(shape), s * x + c * y + org[:, 1].reshape(shape)],
+        axis=-1,
+    )
+
+
+def _wrap(angle: FloatArray) -> FloatArray:
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+# ---------------------------------------------------------------- map
+
+
+@dataclass(frozen=True)
+class LanePoints:
+    """Every lane's centreline resampled at a fixed spacing, world frame.
+
+    Attributes:
+        xy: points `(L, 2)` (m).
+        direction: unit tangents `(L, 2)`.
+        lane: lane index of each point `(L,)`, points of one lane contiguous and in order.
+        width: lane width at each point `(L,)` (m).
+        internal: junction-internal lane `(L,)`.
+    """
+
+    xy: FloatArray
+    direction: FloatArray
+    lane: IntArray
+    width: FloatArray
+    internal: BoolArray
+
+
+def resample_lanes(lanes: pa.Table, spacing: float) -> LanePoints:
+    """Resample the centrelines of `lanes.parquet` every `spacing` metres (ends included).
+
+    Raises:
+        ValueError: a centreline has fewer than 2 points.
+    """
+    cols = lanes.to_pydict()
+    xy_parts, dir_parts, lane_parts, width_parts, internal_parts = [], [], [], [], []
+    for k, (lane_id, line, width, internal) in enumerate(
+        zip(cols["lane_id"], cols["centerline"], cols["width"], cols["internal"], strict=True)
+    ):
+        pts = np.array([[p["x"], p["y"]] for p in line], dtype=np.float64)
+        if len(pts) < 2:
+            raise ValueError(f"lane {lane_id!r}: a centreline needs >= 2 points, has {len(pts)}")
+        seg = np.diff(pts, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        keep = seg_len > 1e-9
+        if not keep.any():
+            continue
+        pts = np.concatenate([pts[:1], pts[1:][keep]])
+        seg, seg_len = seg[keep], seg_len[keep]
+        s = np.concatenate([[0.0], np.cumsum(seg_len)])
+        n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
+        at = np.linspace(0.0, s[-1], n)
+        xy = np.stack([np.interp(at, s, pts[:, 0]), np.interp(at, s, pts[:, 1])], axis=-1)
+        which = np.clip(np.searchsorted(s, at, side="right") - 1, 0, len(seg) - 1)
+        direction = seg[which] / seg_len[which, None]
+        xy_parts.append(xy)
+        dir_parts.append(direction)
+        lane_parts.append(np.full(n, k, dtype=np.int64))
+        width_parts.append(np.full(n, float(width)))
+        internal_parts.append(np.full(n, bool(internal)))
+    if not xy_parts:
+        return LanePoints(
+            np.zeros((0, 2)),
+            np.zeros((0, 2)),
+            np.zeros(0, np.int64),
+            np.zeros(0),
+            np.zeros(0, np.bool_),
+        )
+    return LanePoints(
+        xy=np.concatenate(xy_parts),
+        direction=np.concatenate(dir_parts),
+        lane=np.concatenate(lane_parts),
+        width=np.concatenate(width_parts),
+        internal=np.concatenate(internal_parts),
+    )
+
+
+def map_polylines(
+    lanes: LanePoints, origin: FloatArray, task: TaskConfig
+) -> tuple[AnyArray, BoolArray]:
+    """The map polylines around `origin`: features `(M, P, len(MAP_LAYOUT))` and mask `(M, P)`.
+
+    Points within `task.map_radius` of the origin are kept; each unbroken run of kept points
+    of one lane is cut into polylines of `task.polyline_points` points; the `max_polylines`
+    polylines with the nearest point are kept, nearest first.
+    """
+    m_max, p_max = task.max_polylines, task.polyline_points
+    feats = np.zeros((m_max, p_max, len(MAP_LAYOUT)), np.float32)
+    valid = np.zeros((m_max, p_max), np.bool_)
+    local = to_agent_frame(lanes.xy, origin)
+    dist = np.hypot(local[:, 0], local[:, 1])
+    keep = dist <= task.map_radius
+    if not keep.any():
+        return feats, valid
+    idx = np.flatnonzero(keep)
+    # A run breaks where the lane changes or a dropped point lies between two kept ones.
+    breaks = np.ones(len(idx), np.bool_)
+    breaks[1:] = (np.diff(idx) != 1) | (np.diff(lanes.lane[idx]) != 0)
+    run = np.cumsum(breaks) - 1
+    run_start = np.flatnonzero(breaks)
+    pos_in_run = np.arange(len(idx)) - run_start[run]
+    chunk_key = run * (len(idx) + 1) + pos_in_run // p_max
+    _, poly, _ = np.unique(chunk_key, return_inverse=True, return_counts=True)
+    n_poly = int(poly.max()) + 1
+    poly_dist = np.full(n_poly, np.inf)
+    np.minimum.at(poly_dist, poly, dist[idx])
+    order = np.argsort(poly_dist, kind="stable")[:m_max]
+    slot = np.full(n_poly, -1, np.int64)
+    slot[order] = np.arange(len(order))
+    point_slot = slot[poly]
+    kept = point_slot >= 0
+    c, s = np.cos(origin[2]), np.sin(origin[2])
+    d = lanes.direction[idx]
+    values = {
+        "x": local[idx, 0],
+        "y": local[idx, 1],
+        "dir_x": c * d[:, 0] + s * d[:, 1],
+        "dir_y": -s * d[:, 0] + c * d[:, 1],
+        "lane_width": lanes.width[idx],
+        "internal": lanes.internal[idx].astype(np.float64),
+    }
+    rows = MAP_LAYOUT.stack(values)
+    pos = pos_in_run % p_max
+    feats[point_slot[kept], pos[kept]] = rows[kept]
+    valid[point_slot[kept], pos[kept]] = True
+    return feats, valid
+
+
+# ---------------------------------------------------------------- events
+
+
+@dataclass(frozen=True)
+class _Window:
+    """One event's tracks as dense `(V, n_frames)` arrays, vehicle 0 = the target."""
+
+    x: FloatArray
+    y: FloatArray
+    heading: FloatArray
+    speed: FloatArray
+    accel: FloatArray
+    yaw_rate: FloatArray
+    length: FloatArray
+    width: FloatArray
+    valid: BoolArray
+    role: list[str]
+    vclass: list[str]
+
+
+_STATE_COLUMNS = ("x", "y", "heading", "speed", "accel", "yaw_rate", "length", "width")
+
+
+def _window(
+    event_id: int,
+    target_id: str,
+    columns: Mapping[str, AnyArray],
+    vehicle_ids: AnyArray,
+    n_frames: int,
+) -> _Window:
+    names, vehicle = np.unique(vehicle_ids, return_inverse=True)
+    where_target = np.flatnonzero(names == target_id)
+    if len(where_target) != 1:
+        raise ValueError(f"event {event_id}: target {target_id!r} has no tracks")
+    # Put the target first, keep the others in id order.
+    order = np.concatenate([where_target, np.delete(np.arange(len(names)), where_target)])
+    rank = np.empty(len(names), np.int64)
+    rank[order] = np.arange(len(names))
+    v = rank[vehicle]
+    frame = columns["frame"].astype(np.int64)
+    if frame.min() < 0 or frame.max() >= n_frames:
+        raise ValueError(f"event {event_id}: frames outside 0..{n_frames - 1}")
+    shape = (len(names), n_frames)
+    dense: dict[str, FloatArray] = {}
+    for name in _STATE_COLUMNS:
+        a = np.zeros(shape)
+        a[v, frame] = columns[name]
+        dense[name] = a
+    valid = np.zeros(shape, np.bool_)
+    valid[v, frame] = True
+    role = [""] * len(names)
+    vclass = [""] * len(names)
+    for i, r, c in zip(v, columns["role"], columns["vclass"], strict=True):
+        role[i], vclass[i] = str(r), str(c)
+    if role[0] != "target":
+        raise ValueError(f"event {event_id}: {target_id!r} has role {role[0]!r}, not 'target'")
+    # An absent vehicle still needs a valid footprint for the risk code (it is masked out).
+    for name in ("length", "width"):
+        dense[name] = np.where(valid, dense[name], np.max(dense[name], axis=1, keepdims=True))
+    return _Window(**dense, valid=valid, role=role, vclass=vclass)
+
+
+def _states(w: _Window, rows: IntArray, frames: IntArray, masses: FloatArray) -> risk.VehicleStates:
+    sel = np.ix_(rows, frames)
+    return risk.VehicleStates(
+        x=w.x[sel],
+        y=w.y[sel],
+        heading=w.heading[sel],
+        speed=np.maximum(w.speed[sel], 0.0),
+        yaw_rate=w.yaw_rate[sel],
+        length=w.length[sel],
+        width=w.width[sel],
+        mass=masses[rows][:, None],
+    )
+
+
+def _event_sample(
+    event_id: int,
+    collision_time: float | None,
+    w: _Window,
+    lanes: LanePoints,
+    task: TaskConfig,
+) -> dict[str, AnyArray]:
+    n_max = task.max_agents
+    hist, fut, onset = task.history_frames, task.future_frames, task.onset_frame
+    if not w.valid[0, onset]:
+        raise ValueError(f"event {event_id}: the target is not recorded at the onset frame")
+    origin = np.array([w.x[0, onset], w.y[0, onset], w.heading[0, onset]])
+    masses = np.array([risk.mass_of_vclass(c) for c in w.vclass])
+    for c in w.vclass:
+        if c not in TYPE_OF_VCLASS:
+            raise ValueError(f"event {event_id}: vehicle class {c!r} has no type category")
+    for r in w.role:
+        if r not in ROLES:
+            raise ValueError(f"event {event_id}: unknown role {r!r}; known: {', '.join(ROLES)}")
+
+    # Agents: the target, then the vehicles seen in the history, nearest at their last
+    # observed history step first.
+    seen = w.valid[:, hist]
+    others = np.flatnonzero(seen.any(axis=1))
+    others = others[others != 0]
+    last = hist[seen[others].shape[1] - 1 - np.argmax(seen[others][:, ::-1], axis=1)]
+    dist = np.hypot(w.x[others, last] - origin[0], w.y[others, last] - origin[1])
+    others = others[np.argsort(dist, kind="stable")][: n_max - 1]
+    rows = np.concatenate([[0], others]).astype(np.int64)
+    n = len(rows)
+
+    sel = np.ix_(rows, hist)
+    valid_h = w.valid[sel]
+    xy = to_agent_frame(np.stack([w.x[sel], w.y[sel]], axis=-1), origin)
+    rel_heading = _wrap(w.heading[sel] - origin[2])
+    cos_h, sin_h = np.cos(rel_heading), np.sin(rel_heading)
+    speed, accel = w.speed[sel], w.accel[sel]
+    times = np.broadcast_to(task.history_times, (n, len(hist)))
+    values: dict[str, AnyArray] = {
+        "x": xy[..., 0],
+        "y": xy[..., 1],
+        "heading_sin": sin_h,
+        "heading_cos": cos_h,
+        "vx": speed * cos_h,
+        "vy": speed * sin_h,
+        "ax": accel * cos_h,
+        "ay": accel * sin_h,
+        "yaw_rate": w.yaw_rate[sel],
+        "length": w.length[sel],
+        "width": w.width[sel],
+        "time": times,
+    }
+    for t in VEHICLE_TYPES:
+        is_t = np.array([TYPE_OF_VCLASS[w.vclass[r]] == t for r in rows], dtype=np.float64)
+        values[f"type_{t}"] = np.broadcast_to(is_t[:, None], (n, len(hist)))
+    for role in ROLES:
+        is_r = np.array([w.role[r] == role for r in rows], dtype=np.float64)
+        values[f"role_{role}"] = np.broadcast_to(is_r[:, None], (n, len(hist)))
+    agents = np.zeros((n_max, len(hist), len(AGENT_LAYOUT)), np.float32)
+    agents[:n] = AGENT_LAYOUT.stack(values) * valid_h[..., None]
+    agents_valid = np.zeros((n_max, len(hist)), np.bool_)
+    agents_valid[:n] = valid_h
+
+    # Risk input R: the target against the kept agents over the history.
+    target_h = _states(w, rows[:1], hist, masses)
+    feats = risk.risk_features(
+        _reshape(target_h, (len(hist),)), _states(w, rows[1:], hist, masses), valid=valid_h[1:]
+    )
+    channels = np.concatenate([feats.target[None], feats.agents], axis=0)
+    risk_values = {name: channels[..., RISK_CHANNELS.index(name)] for name in RISK_CHANNELS.fields}
+    risk_values["time"] = times
+    risk_in = np.zeros((n_max, len(hist), len(RISK_LAYOUT)), np.float32)
+    risk_in[:n] = RISK_LAYOUT.stack(risk_values) * valid_h[..., None]
+
+    # Ground-truth futures of the kept agents.
+    sel_f = np.ix_(rows, fut)
+    valid_f = w.valid[sel_f]
+    xy_f = to_agent_frame(np.stack([w.x[sel_f], w.y[sel_f]], axis=-1), origin)
+    heading_f = w.heading[sel_f] - origin[2]
+    future_values = {
+        "x": xy_f[..., 0],
+        "y": xy_f[..., 1],
+        "vx": w.speed[sel_f] * np.cos(heading_f),
+        "vy": w.speed[sel_f] * np.sin(heading_f),
+    }
+    future = np.zeros((n_max, len(fut), len(FUTURE_LAYOUT)), np.float32)
+    future[:n] = FUTURE_LAYOUT.stack(future_values) * valid_f[..., None]
+    future_valid = np.zeros((n_max, len(fut)), np.bool_)
+    future_valid[:n] = valid_f
+
+    # The target's future risk against every recorded vehicle's ground-truth future.
+    everyone = np.arange(1, len(w.role), dtype=np.int64)
+    target_f = _reshape(_states(w, rows[:1], fut, masses), (len(fut),))
+    future_feats = risk.risk_features(
+        target_f, _states(w, everyone, fut, masses), valid=w.valid[np.ix_(everyone, fut)]
+    )
+    future_risk = (future_feats.target * valid_f[0, :, None]).astype(np.float32)
+
+    map_feats, map_valid = map_polylines(lanes, origin, task)
+    return {
+        "agents": agents,
+        "agents_valid": agents_valid,
+        "risk": risk_in,
+        "map": map_feats,
+        "map_valid": map_valid,
+        "future": future,
+        "future_valid": future_valid,
+        "future_risk": future_risk,
+        "event_id": np.asarray(event_id, dtype=np.int64),
+        "group": np.asarray(collision_group(collision_time), dtype=np.int64),
+        "origin": origin,
+        "target_size": np.array([w.length[0, onset], w.width[0, onset]]),
+    }
+
+
+def _reshape(states: risk.VehicleStates, shape: tuple[int, ...]) -> risk.VehicleStates:
+    return risk.VehicleStates(
+        **{f.name: getattr(states, f.name).reshape(shape) for f in fields(risk.VehicleStates)}
+    )
+
+
+def _check_columns(table: pa.Table, needed: Sequence[str], what: str) -> None:
+    missing = [c for c in needed if c not in table.column_names]
+    if missing:
+        raise ValueError(f"{what}: missing columns {', '.join(missing)}")
+
+
+def samples_from_tables(
+    events: pa.Table, tracks: pa.Table, lanes: pa.Table, task: TaskConfig
+) -> Samples:
+    """Convert one run's tables (`events`, `tracks`, `lanes` of `shared/spec/data.md`).
+
+    Also the entry for live use: build the three tables of the current windows and convert.
+
+    Returns:
+        One sample per row of `events`, in the order of `events`.
+
+    Raises:
+        ValueError: a table lacks columns, an event has no tracks for its target or the target
+            is not recorded at the onset frame, or a vehicle class is unknown.
+    """
+    _check_columns(events, EVENT_COLUMNS, "events table")
+    _check_columns(tracks, TRACK_COLUMNS, "tracks table")
+    _check_columns(lanes, LANE_COLUMNS, "lanes table")
+    lane_points = resample_lanes(lanes, task.polyline_spacing)
+    ev = events.select(list(EVENT_COLUMNS)).to_pydict()
+    tr = tracks.select(list(TRACK_COLUMNS))
+    columns: dict[str, AnyArray] = {}
+    for name in TRACK_COLUMNS:
+        col = tr.column(name)
+        columns[name] = col.to_numpy(zero_copy_only=False)
+    order = np.argsort(columns["event_id"], kind="stable")
+    sorted_ids = columns["event_id"][order]
+    parts: list[dict[str, AnyArray]] = []
+    for event_id, target_id, collision_time in zip(
+        ev["event_id"], ev["target_id"], ev["collision_time"], strict=True
+    ):
+        lo, hi = np.searchsorted(sorted_ids, [event_id, event_id + 1])
+        if lo == hi:
+            raise ValueError(f"event {event_id}: no tracks")
+        take = order[lo:hi]
+        cols = {k: v[take] for k, v in columns.items() if k not in ("event_id", "vehicle_id")}
+        w = _window(event_id, target_id, cols, columns["vehicle_id"][take], task.n_frames)
+        parts.append(_event_sample(event_id, collision_time, w, lane_points, task))
+    if not parts:
+        return empty_samples(task)
+    names = [f.name for f in fields(Samples)]
+    return Samples(**{n: np.stack([p[n] for p in parts]) for n in names})
+
+
+# ---------------------------------------------------------------- folders and the cache
+
+
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def split_of_event(event_id: int) -> str:
+    """The split of an event of a plain run folder: 80/10/10 by a hash of its id."""
+    bucket = int(hashlib.sha256(f"event:{int(event_id)}".encode()).hexdigest()[:8], 16) % 10
+    return "train" if bucket < 8 else ("val" if bucket == 8 else "test")
+
+
+@dataclass(frozen=True)
+class Shard:
+    """One run folder of a dataset.
+
+    Attributes:
+        name: the shard's folder name (the run folder's name for a plain run).
+        path: the run folder.
+        checksums: sha256 of each table file, as the manifest states them (None: unchecked).
+    """
+
+    name: str
+    path: Path
+    checksums: Mapping[str, str] | None
+
+
+@dataclass(frozen=True)
+class DataSource:
+    """A dataset folder (with `manifest.json`) or a plain run folder, resolved.
+
+    Attributes:
+        root: the folder.
+        shards: its run folders.
+        split: event ids by split name; None for a plain run folder (split by hash).
+    """
+
+    root: Path
+    shards: tuple[Shard, ...]
+    split: Mapping[str, frozenset[int]] | None
+
+    def split_of(self, event_ids: IntArray) -> list[str | None]:
+        """The split name of each event id (None: in no split of the manifest)."""
+        if self.split is None:
+            return [split_of_event(int(e)) for e in event_ids]
+        out: list[str | None] = []
+        for e in event_ids:
+            names = [s for s, ids in self.split.items() if int(e) in ids]
+            out.append(names[0] if names else None)
+        return out
+
+
+def open_source(data_dir: Path | str) -> DataSource:
+    """Resolve a dataset folder (`manifest.json`) or a run folder (`events.parquet`...).
+
+    Raises:
+        ValueError: the folder is neither, or the manifest is malformed; the message names the
+            file and the problem.
+    """
+    root = Path(data_dir)
+    manifest = root / "manifest.json"
+    if manifest.is_file():
+        return _from_manifest(root, manifest)
+    if all((root / f).is_file() for f in TABLE_FILES):
+        return DataSource(root, (Shard(root.name or "run", root, None),), None)
+    raise ValueError(
+        f"{root}: neither a dataset folder (manifest.json) nor a run folder "
+        f"({', '.join(TABLE_FILES)})"
+    )
+
+
+def _from_manifest(root: Path, manifest: Path) -> DataSource:
+    try:
+        data = json.loads(manifest.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"{manifest}: not readable JSON ({err})") from err
+    if not isinstance(data, dict) or data.get("version") != 1:
+        raise ValueError(f"{manifest}: expected a version 1 manifest")
+    shards_raw = data.get("shards")
+    if not isinstance(shards_raw, list) or not shards_raw:
+        raise ValueError(f"{manifest}: 'shards' must be a non-empty list")
+    shards: list[Shard] = []
+    for i, entry in enumerate(shards_raw):
+        if not isinstance(entry, dict) or not isinstance(entry.get("path"), str):
+            raise ValueError(f"{manifest}: shard {i} has no 'path'")
+        files = entry.get("files", {})
+        if not isinstance(files, dict):
+            raise ValueError(f"{manifest}: shard {i} 'files' must be a mapping")
+        path = root / entry["path"]
+        for f in TABLE_FILES:
+            if not (path / f).is_file():
+                raise ValueError(f"{manifest}: shard {entry['path']!r} lacks {f}")
+        shards.append(Shard(entry["path"], path, {k: str(v) for k, v in files.items()}))
+    split_raw = data.get("split")
+    if not isinstance(split_raw, dict):
+        raise ValueError(f"{manifest}: 'split' must map split names to event id lists")
+    split: dict[str, frozenset[int]] = {}
+    for name, ids in split_raw.items():
+        if name not in SPLITS or not isinstance(ids, list):
+            raise ValueError(f"{manifest}: split {name!r} unknown or not a list of event ids")
+        split[name] = frozenset(int(i) for i in ids)
+    return DataSource(root, tuple(shards), split)
+
+
+def _shard_key(shard: Shard, task: TaskConfig) -> str:
+    digest = hashlib.sha256()
+    params = {
+        f.name: getattr(risk.DEFAULT_RISK_PARAMS, f.name)
+        for f in fields(risk.RiskParams)
+        if f.name != "masses"
+    }
+    head = {
+        "format": SAMPLES_FORMAT,
+        "task": asdict(task),
+        "risk": params,
+        "masses": dict(sorted(risk.DEFAULT_RISK_PARAMS.masses.items())),
+    }
+    digest.update(json.dumps(head, sort_keys=True).encode())
+    for name in TABLE_FILES:
+        actual = file_sha256(shard.path / name)
+        stated = None if shard.checksums is None else shard.checksums.get(name)
+        if stated is not None and stated != actual:
+            raise ValueError(
+                f"{shard.path / name}: sha256 {actual} does not match the manifest's {stated}"
+            )
+        digest.update(f"{name}:{actual}".encode())
+    return digest.hexdigest()
+
+
+def _cache_name(shard: Shard, key: str) -> str:
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in shard.name)
+    return f"{safe}-{key[:20]}.npz"
+
+
+def load_shard(shard: Shard, task: TaskConfig, cache_dir: Path | None) -> Samples:
+    """The samples of one run folder, from the cache when its key matches.
+
+    The cache key hashes the table files' bytes, the task config, the risk constants and
+    `SAMPLES_FORMAT`; a changed input converts afresh. `cache_dir` None: no cache.
+    """
+    key = _shard_key(shard, task)
+    path = None if cache_dir is None else cache_dir / _cache_name(shard, key)
+    if path is not None and path.is_file():
+        with np.load(path, allow_pickle=False) as data:
+            return Samples(**{f.name: data[f.name] for f in fields(Samples)})
+    samples = samples_from_tables(
+        pq.read_table(shard.path / "events.parquet", columns=list(EVENT_COLUMNS)),
+        pq.read_table(shard.path / "tracks.parquet", columns=list(TRACK_COLUMNS)),
+        pq.read_table(shard.path / "lanes.parquet", columns=list(LANE_COLUMNS)),
+        task,
+    )
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
+        np.savez(tmp, allow_pickle=False, **samples.arrays())
+        os.replace(tmp, path)
+    return samples
+
+
+def default_cache_dir(data_dir: Path | str) -> Path:
+    """Where converted samples are cached unless told otherwise: `DATA_DIR/.predictor_cache`."""
+    return Path(data_dir) / ".predictor_cache"
+
+
+def load_samples(
+    data_dir: Path | str,
+    split: str | None = None,
+    task: TaskConfig | None = None,
+    cache_dir: Path | str | bool | None = True,
+) -> Samples:
+    """The samples of a dataset folder or a run folder.
+
+    Args:
+        data_dir: a dataset folder (`manifest.json` and its shards) or a run folder.
+        split: `train`, `val`, `test`, `holdout`, or None for every event. A run folder is
+            split 80/10/10 by a hash of the event id (`split_of_event`; no holdout).
+        task: the sample definition (default `TaskConfig()`).
+        cache_dir: True: `default_cache_dir(data_dir)`; a path; None or False: no cache.
+
+    Returns:
+        The samples, shard by shard in manifest order, events in table order.
+
+    Raises:
+        ValueError: an unknown split, a malformed folder or manifest, a checksum mismatch.
+    """
+    if split is not None and split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+    task = task or TaskConfig()
+    source = open_source(data_dir)
+    cache: Path | None
+    if cache_dir is True:
+        cache = default_cache_dir(source.root)
+    elif cache_dir is None or cache_dir is False:
+        cache = None
+    else:
+        cache = Path(cache_dir)
+    parts = []
+    for shard in source.shards:
+        samples = load_shard(shard, task, cache)
+        if split is not None:
+            names = source.split_of(samples.event_id)
+            samples = samples.subset(np.array([n == split for n in names], dtype=np.bool_))
+        parts.append(samples)
+    return Samples.concat(parts, task)
+
+
+def iterate_batches(
+    samples: Samples,
+    batch_size: int,
+    shuffle: bool,
+    rng: np.random.Generator | None = None,
+    device: torch.device | str = "cpu",
+) -> Iterator[Batch]:
+    """Batches of `samples` (the last one may be smaller); shuffled with `rng` if asked."""
+    order = np.arange(len(samples))
+    if shuffle:
+        (rng or np.random.default_rng()).shuffle(order)
+    for start in range(0, len(order), batch_size):
+        yield samples.batch(order[start : start + batch_size], device)
+
+
+def describe(samples: Samples) -> dict[str, Any]:
+    """A JSON-ready summary: sample count, events per collision group, array shapes."""
+    counts = np.bincount(samples.group, minlength=len(COLLISION_GROUPS))
+    return {
+        "samples": len(samples),
+        "groups": {g: int(c) for g, c in zip(COLLISION_GROUPS, counts, strict=True)},
+        "shapes": {k: list(v.shape[1:]) for k, v in samples.arrays().items()},
+    }
