@@ -1,0 +1,205 @@
+"""Building blocks: MLPs, sinusoidal position embeddings, attention, PointNet polyline encoder.
+
+Pure PyTorch, no device assumptions: everything runs where its inputs are.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torch.nn import functional
+
+from predictor.features import TRAJECTORY_LAYOUT
+
+_ANCHORED = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y", "vx", "vy")
+
+
+def mlp(dims: Sequence[int], final_activation: bool = False) -> nn.Sequential:
+    """Linear layers through `dims` (`dims[0]` in, `dims[-1]` out), LayerNorm + ReLU between.
+
+    Args:
+        dims: layer widths, at least two.
+        final_activation: also normalise and activate the last layer's output.
+    """
+    if len(dims) < 2:
+        raise ValueError(f"mlp needs at least an input and an output width, got {dims}")
+    layers: list[nn.Module] = []
+    for i, (d_in, d_out) in enumerate(itertools.pairwise(dims)):
+        layers.append(nn.Linear(d_in, d_out))
+        if i < len(dims) - 2 or final_activation:
+            layers += [nn.LayerNorm(d_out), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
+def sine_embedding(values: torch.Tensor, dim: int, temperature: float = 10000.0) -> torch.Tensor:
+    """Sinusoidal embedding of coordinates, as MTR's `gen_sineembed_for_position`.
+
+    Args:
+        values: `(..., C)` coordinates (e.g. positions in m, C = 2).
+        dim: output width, divisible by 2 * C.
+        temperature: the longest wavelength's scale.
+
+    Returns:
+        `(..., dim)`: per coordinate `dim / C` channels of interleaved sin and cos of
+        2 pi value / temperature^(2i / (dim / C)).
+    """
+    n_coords = values.shape[-1]
+    if dim % (2 * n_coords):
+        raise ValueError(f"sine_embedding: dim {dim} is not divisible by 2 x {n_coords}")
+    per = dim // n_coords
+    i = torch.arange(per // 2, dtype=values.dtype, device=values.device)
+    freq = temperature ** (2.0 * i / per)
+    angle = values[..., None] * (2.0 * math.pi) / freq  # (..., C, per / 2)
+    emb = torch.stack([angle.sin(), angle.cos()], dim=-1).flatten(-2)  # (..., C, per)
+    return emb.flatten(-2)
+
+
+class Attention(nn.Module):
+    """Multi-head scaled dot-product attention with separate query, key and value widths.
+
+    Queries and keys may be wider than the output (MTR concatenates content and position
+    embeddings for cross-attention); each is projected to `d_model`.
+    """
+
+    def __init__(
+        self, d_query: int, d_key: int, d_value: int, d_model: int, n_heads: int, dropout: float
+    ) -> None:
+        super().__init__()
+        if d_model % n_heads:
+            raise ValueError(f"Attention: d_model {d_model} not divisible by {n_heads} heads")
+        self.n_heads = n_heads
+        self.dropout = dropout
+        self.q_proj = nn.Linear(d_query, d_model)
+        self.k_proj = nn.Linear(d_key, d_model)
+        self.v_proj = nn.Linear(d_value, d_model)
+        self.out_proj = nn.Linear(d_model, d_model)
+
+    def forward(
+        self, query: torch.Tensor, key: torch.Tensor, value: torch.Tensor, key_valid: torch.Tensor
+    ) -> torch.Tensor:
+        """Attend.
+
+        Args:
+            query: `(B, L, d_query)`.
+            key: `(B, S, d_key)`.
+            value: `(B, S, d_value)`.
+            key_valid: `(B, S)` bool, False for padding keys. A row with no valid key gives 0.
+
+        Returns:
+            `(B, L, d_model)`.
+        """
+        b, n_q, _ = query.shape
+        n_k = key.shape[1]
+        h = self.n_heads
+
+        def heads(x: torch.Tensor, n: int) -> torch.Tensor:
+            return x.view(b, n, h, -1).transpose(1, 2)
+
+        q = heads(self.q_proj(query), n_q)
+        k = heads(self.k_proj(key), n_k)
+        v = heads(self.v_proj(value), n_k)
+        any_valid = key_valid.any(dim=-1)
+        # A fully padded row would give NaN; let it attend to everything and zero it after.
+        mask = (key_valid | ~any_valid[:, None])[:, None, None, :]
+        out = functional.scaled_dot_product_attention(
+            q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
+        )
+        out = out.transpose(1, 2).reshape(b, n_q, -1)
+        projected: torch.Tensor = self.out_proj(out)
+        return projected * any_valid[:, None, None].to(out.dtype)
+
+
+class FeedForward(nn.Module):
+    """Position-wise two-layer feed-forward block with a residual and a LayerNorm (post-norm)."""
+
+    def __init__(self, d_model: int, ff_factor: int, dropout: float) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(d_model, ff_factor * d_model),
+            nn.ReLU(),
+            nn.Dropout(dropout),
+            nn.Linear(ff_factor * d_model, d_model),
+        )
+        self.drop = nn.Dropout(dropout)
+        self.norm = nn.LayerNorm(d_model)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """`(..., d_model)` to `(..., d_model)`."""
+        out: torch.Tensor = self.norm(x + self.drop(self.net(x)))
+        return out
+
+
+class PolylineEncoder(nn.Module):
+    """PointNet over the points of each polyline (MTR's `PointNetPolylineEncoder`).
+
+    MLP on the valid points, max-pool, concatenate the pooled feature back onto every point,
+    a second MLP, max-pool, output MLP. Polylines without a valid point encode to 0.
+    """
+
+    def __init__(self, d_in: int, d_hidden: int, d_out: int, n_layers: int) -> None:
+        super().__init__()
+        self.pre = mlp([d_in] + [d_hidden] * n_layers, final_activation=True)
+        self.post = mlp([2 * d_hidden] + [d_hidden] * n_layers, final_activation=True)
+        self.out = mlp([d_hidden, d_hidden, d_out])
+        self.d_out = d_out
+
+    def forward(self, points: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """Encode.
+
+        Args:
+            points: `(B, K, P, d_in)` point features of K polylines of P points.
+            valid: `(B, K, P)` bool.
+
+        Returns:
+            `(B, K, d_out)`.
+        """
+        neg = torch.finfo(points.dtype).min
+        # The MLPs run on the valid points only (most points are padding).
+        flat = self.pre(points[valid])
+        x = points.new_zeros((*valid.shape, flat.shape[-1]))
+        x[valid] = flat
+        pooled = x.masked_fill(~valid[..., None], neg).max(dim=2).values
+        both = torch.cat([x, pooled[:, :, None].expand_as(x)], dim=-1)
+        flat = self.post(both[valid])
+        x = points.new_zeros((*valid.shape, flat.shape[-1]))
+        x[valid] = flat
+        pooled = x.masked_fill(~valid[..., None], neg).max(dim=2).values
+        any_valid = valid.any(dim=-1)
+        out = points.new_zeros((*any_valid.shape, self.d_out))
+        out[any_valid] = self.out(pooled[any_valid])
+        return out
+
+
+class EncoderLayer(nn.Module):
+    """Self-attention layer of eq. 3: q = k = E + PE, v = E; residual, LayerNorm, FFN."""
+
+    def __init__(self, d_model: int, n_heads: int, ff_factor: int, dropout: float) -> None:
+        super().__init__()
+        self.attn = Attention(d_model, d_model, d_model, d_model, n_heads, dropout)
+        self.drop = nn.Dropout(dropout)
+        self.norm = nn.LayerNorm(d_model)
+        self.ff = FeedForward(d_model, ff_factor, dropout)
+
+    def forward(self, x: torch.Tensor, pos: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """`x`, `pos` `(B, S, D)`, `valid` `(B, S)` -> `(B, S, D)`."""
+        qk = x + pos
+        x = self.norm(x + self.drop(self.attn(qk, qk, x, valid)))
+        out: torch.Tensor = self.ff(x)
+        return out
+
+
+def trajectory_anchor(position: torch.Tensor, velocity: torch.Tensor) -> torch.Tensor:
+    """An additive anchor for predicted trajectories `(..., Tf, len(TRAJECTORY_LAYOUT))`.
+
+    The heads predict residuals on a fixed prior path: the anchor holds `position`
+    `(..., Tf, 2)` in the mean fields and `velocity` `(..., Tf, 2)` in the velocity fields,
+    0 elsewhere. Positions reach 100+ m in 5 s; from a zero start the NLL first inflates the
+    standard deviations and the means crawl, so a prior path conditions training.
+    """
+    anchor = position.new_zeros((*position.shape[:-1], len(TRAJECTORY_LAYOUT)))
+    anchor[..., _ANCHORED] = torch.cat([position, velocity], dim=-1)
+    return anchor

@@ -1,0 +1,111 @@
+"""The risk-aware trajectory predictor (the paper's Fig. 2): the one place that wires it all.
+
+`RiskAwarePredictor(config, intention_points)`: the scene encoder (`predictor.encoder`), the
+intention decoder (`predictor.decoder`) and inference (softmax over the N_end x N_risk
+queries, NMS to `n_modes` modes). With `rse`, `erq` and `apr` off and 64 intention points it
+is the MTR baseline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from predictor.config import ModelConfig
+from predictor.decoder import IntentionDecoder, LayerPrediction
+from predictor.encoder import SceneEncoder, SceneEncoding
+from predictor.features import TRAJECTORY_LAYOUT
+from predictor.losses import LossTerms, risk_aware_loss
+from predictor.prediction import Prediction, batch_nms
+from predictor.samples import Batch
+
+_XY = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y")
+
+
+@dataclass(frozen=True)
+class ModelOutput:
+    """A forward pass: the encoding (with the dense future) and every decoder layer's output."""
+
+    encoding: SceneEncoding
+    layers: list[LayerPrediction]
+
+    @property
+    def final(self) -> LayerPrediction:
+        """The last decoder layer's predictions."""
+        return self.layers[-1]
+
+
+class RiskAwarePredictor(nn.Module):
+    """Encoder + decoder + NMS.
+
+    Args:
+        config: the model config (its `task` must match the samples).
+        intention_points: `(config.n_end, 2)` endpoint intentions (m, agent frame), from
+            `predictor.intentions`.
+    """
+
+    def __init__(self, config: ModelConfig, intention_points: torch.Tensor) -> None:
+        super().__init__()
+        self.config = config
+        self.encoder = SceneEncoder(config)
+        self.decoder = IntentionDecoder(config, intention_points)
+
+    @property
+    def intention_points(self) -> torch.Tensor:
+        """`(N_end, 2)` the endpoint intentions."""
+        return self.decoder.intention_points
+
+    def forward(self, batch: Batch) -> ModelOutput:
+        """Every stage's raw output (for the losses)."""
+        encoding = self.encoder(batch)
+        return ModelOutput(encoding, self.decoder(encoding))
+
+    def loss_from(self, output: ModelOutput, batch: Batch) -> LossTerms:
+        """The training loss of a forward pass (`predictor.losses.risk_aware_loss`)."""
+        return risk_aware_loss(
+            output.layers,
+            output.encoding.dense_future,
+            batch,
+            self.config,
+            self.decoder.intention_points,
+            self.decoder.risk_levels,
+        )
+
+    def loss(self, batch: Batch) -> LossTerms:
+        """Forward and loss in one call."""
+        return self.loss_from(self(batch), batch)
+
+    def prediction_from(self, output: ModelOutput) -> Prediction:
+        """The top `n_modes` modes after NMS, by decreasing probability."""
+        final = output.final
+        scores = final.logits.softmax(dim=-1)
+        keep = batch_nms(final.trajectories, scores, self.config.n_modes, self.config.nms_distance)
+        kept_scores = torch.gather(scores, 1, keep)
+        order = kept_scores.argsort(dim=1, descending=True)
+        keep = torch.gather(keep, 1, order)
+        kept_scores = torch.gather(kept_scores, 1, order)
+        b = keep.shape[0]
+        rows = torch.arange(b, device=keep.device)[:, None]
+        trajectories = final.trajectories[rows, keep][..., _XY]
+        probabilities = kept_scores / kept_scores.sum(dim=1, keepdim=True).clamp_min(1e-12)
+        mode_risk = None if final.risk is None else final.risk[rows, keep]
+        risk_query = keep % self.config.n_risk if self.config.erq else None
+        return Prediction(
+            trajectories=trajectories,
+            probabilities=probabilities,
+            risk=None if mode_risk is None else mode_risk[:, 0],
+            mode_risk=mode_risk,
+            risk_query=risk_query,
+        )
+
+    @torch.no_grad()
+    def predict(self, batch: Batch) -> Prediction:
+        """Predict every target of the batch in one call (eval mode, no gradients)."""
+        was_training = self.training
+        self.eval()
+        try:
+            return self.prediction_from(self(batch))
+        finally:
+            self.train(was_training)

@@ -1,0 +1,89 @@
+"""What every predictor returns, non-maximum suppression, and the way back to the world frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from predictor._types import FloatArray
+from predictor.samples import Batch, to_world_frame
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Predictions for B targets, K modes, Tf future steps, in each target's agent frame.
+
+    Attributes:
+        trajectories: `(B, K, Tf, 2)` positions (m), modes by decreasing probability.
+        probabilities: `(B, K)`, summing to 1 over the K modes (renormalised over the kept
+            modes after NMS).
+        risk: `(B, Tf, 3)` the predicted future risk channels (`RISK_CHANNELS`) of the most
+            probable mode, or None for a model without a risk head.
+        mode_risk: `(B, K, Tf, 3)` the risk channels of every kept mode, or None.
+        risk_query: `(B, K)` int64, the risk intention query (index into the config's
+            `risk_levels`) that produced each mode, or None for a model without ERQ.
+    """
+
+    trajectories: torch.Tensor
+    probabilities: torch.Tensor
+    risk: torch.Tensor | None = None
+    mode_risk: torch.Tensor | None = None
+    risk_query: torch.Tensor | None = None
+
+    def world_trajectories(self, origin: torch.Tensor | FloatArray) -> FloatArray:
+        """The trajectories in the world frame `(B, K, Tf, 2)` (float64, m).
+
+        Args:
+            origin: `(B, 3)` each target's world x, y (m) and heading (rad) at t0, as
+                `Batch.origin`.
+        """
+        org = origin.detach().cpu().numpy() if isinstance(origin, torch.Tensor) else origin
+        return to_world_frame(self.trajectories.detach().cpu().numpy(), np.asarray(org))
+
+
+class Predictor(Protocol):
+    """Anything that predicts a batch: the learned models and the physics baselines."""
+
+    def predict(self, batch: Batch) -> Prediction:
+        """Top modes of every target of the batch."""
+        ...
+
+
+def batch_nms(
+    trajectories: torch.Tensor, scores: torch.Tensor, n_modes: int, distance: float
+) -> torch.Tensor:
+    """Indices of the kept modes per scene, by decreasing score (MTR's `batch_nms`).
+
+    Greedy: the best-scoring mode is kept; a mode whose endpoint lies within `distance` of a
+    kept one's is suppressed; when fewer than `n_modes` survive, the best suppressed ones
+    fill the rest.
+
+    Args:
+        trajectories: `(B, Q, Tf, >=2)` (x, y first).
+        scores: `(B, Q)`.
+        n_modes: modes to keep, <= Q.
+        distance: endpoint distance threshold (m).
+
+    Returns:
+        `(B, n_modes)` int64 indices into Q.
+    """
+    b, q = scores.shape
+    if n_modes > q:
+        raise ValueError(f"batch_nms: cannot keep {n_modes} of {q} modes")
+    order = scores.argsort(dim=1, descending=True)
+    ends = torch.gather(trajectories[:, :, -1, :2], 1, order[..., None].expand(-1, -1, 2))
+    kept = torch.zeros(b, q, dtype=torch.bool, device=scores.device)
+    count = torch.zeros(b, dtype=torch.long, device=scores.device)
+    for i in range(q):
+        near = (ends - ends[:, i : i + 1]).norm(dim=-1) < distance  # (B, Q)
+        suppressed = (near & kept).any(dim=1)
+        take = ~suppressed & (count < n_modes)
+        kept[:, i] = take
+        count += take.long()
+    # Fill up with the best suppressed modes: rank kept first, then by score order.
+    rank = torch.arange(q, device=scores.device)[None].expand(b, -1) + q * (~kept).long()
+    picked = rank.argsort(dim=1)[:, :n_modes]
+    return torch.gather(order, 1, picked)
