@@ -1,0 +1,106 @@
+"""Batched inference over a sample set, and its evaluation with `predictor.metrics`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from predictor._types import AnyArray, FloatArray
+from predictor.features import COLLISION_GROUPS, FUTURE_LAYOUT
+from predictor.metrics import metrics_by_group
+from predictor.prediction import Prediction, Predictor
+from predictor.samples import Samples, to_world_frame
+
+
+@dataclass(frozen=True)
+class SamplePredictions:
+    """Predictions for every sample of a set, as numpy (E samples, K modes, Tf steps).
+
+    Attributes:
+        event_id: `(E,)`.
+        trajectories: `(E, K, Tf, 2)` agent frame (m).
+        probabilities: `(E, K)`.
+        risk: `(E, Tf, 3)` or None.
+        mode_risk: `(E, K, Tf, 3)` or None.
+        risk_query: `(E, K)` or None.
+        origin: `(E, 3)` the agent frames (world x, y, heading).
+    """
+
+    event_id: AnyArray
+    trajectories: FloatArray
+    probabilities: FloatArray
+    risk: FloatArray | None
+    mode_risk: FloatArray | None
+    risk_query: AnyArray | None
+    origin: FloatArray
+
+    def world_trajectories(self) -> FloatArray:
+        """`(E, K, Tf, 2)` in the world frame (m)."""
+        return to_world_frame(self.trajectories, self.origin)
+
+
+def _numpy(t: torch.Tensor | None) -> AnyArray | None:
+    return None if t is None else t.detach().cpu().numpy()
+
+
+def predict_samples(
+    model: Predictor,
+    samples: Samples,
+    batch_size: int = 64,
+    device: torch.device | str = "cpu",
+) -> SamplePredictions:
+    """Predict every sample, `batch_size` targets per call of `model.predict`."""
+    parts: list[Prediction] = []
+    for start in range(0, len(samples), batch_size):
+        index = np.arange(start, min(start + batch_size, len(samples)))
+        parts.append(model.predict(samples.batch(index, device)))
+    if not parts:
+        raise ValueError("predict_samples: no samples")
+
+    def cat(name: str) -> AnyArray | None:
+        values = [_numpy(getattr(p, name)) for p in parts]
+        if any(v is None for v in values):
+            return None
+        return np.concatenate([v for v in values if v is not None])
+
+    traj, prob = cat("trajectories"), cat("probabilities")
+    assert traj is not None and prob is not None
+    return SamplePredictions(
+        event_id=samples.event_id,
+        trajectories=traj.astype(np.float64),
+        probabilities=prob.astype(np.float64),
+        risk=cat("risk"),
+        mode_risk=cat("mode_risk"),
+        risk_query=cat("risk_query"),
+        origin=samples.origin,
+    )
+
+
+def evaluate(
+    predictions: SamplePredictions, samples: Samples
+) -> dict[str, dict[str, dict[str, float]]]:
+    """The classical metrics at k = 1 and k = 6, per collision group and over all samples.
+
+    Returns:
+        `{"k=6": {group: {"minADE", "minFDE", "MR", "brier_minFDE", "count"}}, "k=1": ...}`
+        with the groups of `COLLISION_GROUPS` and `all`.
+    """
+    gt = samples.future[:, 0][..., FUTURE_LAYOUT.indices("x", "y")].astype(np.float64)
+    valid = samples.future_valid[:, 0]
+    keep = valid.any(axis=1)
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for k in (6, 1):
+        out[f"k={k}"] = dict(
+            metrics_by_group(
+                predictions.trajectories[keep],
+                predictions.probabilities[keep],
+                gt[keep],
+                samples.group[keep],
+                valid[keep],
+                k=k,
+            )
+        )
+    assert set(out["k=6"]) == {*COLLISION_GROUPS, "all"}
+    return out

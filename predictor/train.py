@@ -1,0 +1,278 @@
+"""Training: `train(data_dir, model_name, config_name, out_dir, epochs, seed, ...)`.
+
+The paper's recipe (Section VI.A) scaled to the epochs asked for: AdamW (weight decay 0.01,
+lr 1e-4), the learning rate halved four times at 50, 62.5, 75 and 87.5 % of the epochs (the
+paper: 100, 125, 150, 175 of 200), gradient-norm clipping, validation minADE / minFDE (k = 6)
+after each epoch, the best checkpoint kept by validation minFDE. `OUT_DIR` holds:
+
+| file | what |
+|---|---|
+| `best.json`, `best.safetensors` | the checkpoint of the best validation minFDE |
+| `last.json`, `last.safetensors` | the latest epoch's checkpoint (its meta: the history) |
+| `last.optimizer.json`, `last.optimizer.safetensors` | AdamW's state, for resuming |
+| `intentions.json` | the endpoint intention points (also cached beside the dataset) |
+
+Seeded: the shuffling of epoch e and its dropout draws depend on (seed, e) only, so a resumed
+run repeats what the uninterrupted one would have done (on the same device).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from predictor.build import INTENTION_MODELS, TrainableModel, build_model
+from predictor.checkpoint import (
+    CheckpointInfo,
+    checkpoint_paths,
+    load_checkpoint,
+    load_optimizer,
+    save_checkpoint,
+    save_optimizer,
+)
+from predictor.config import model_config
+from predictor.inference import evaluate, predict_samples
+from predictor.intentions import dataset_intentions, save_intentions
+from predictor.samples import default_cache_dir, iterate_batches, load_samples
+
+LR_HALVINGS = (0.5, 0.625, 0.75, 0.875)
+"""Fractions of the epochs at which the learning rate halves (the paper's 100/125/150/175 of
+200 epochs)."""
+SELECT_METRIC = "minFDE"
+"""The validation metric (k = 6, all samples) that picks the best checkpoint; lower is better."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A progress report: after every step (`val` None) and after every epoch.
+
+    Attributes:
+        epoch: 0-based epoch.
+        epochs: epochs in total.
+        step: steps done in this epoch.
+        steps: steps per epoch.
+        lr: the learning rate of the epoch.
+        terms: the loss terms (`LossTerms.as_floats`) of the step, or their epoch means.
+        val: at the end of an epoch, the validation metrics (`predictor.inference.evaluate`).
+    """
+
+    epoch: int
+    epochs: int
+    step: int
+    steps: int
+    lr: float
+    terms: Mapping[str, float]
+    val: Mapping[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run produced.
+
+    Attributes:
+        out_dir: the output folder.
+        best: the best checkpoint's JSON path.
+        last: the last checkpoint's JSON path.
+        best_epoch: its epoch.
+        best_metric: its validation `SELECT_METRIC`.
+        history: per epoch `{"epoch", "lr", "train": terms, "val": {"k=6": ..., "k=1": ...},
+            "seconds"}`.
+    """
+
+    out_dir: Path
+    best: Path
+    last: Path
+    best_epoch: int
+    best_metric: float
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+
+def learning_rate(base: float, epoch: int, epochs: int) -> float:
+    """The learning rate of a 0-based `epoch`: `base` halved at each of `LR_HALVINGS`."""
+    milestones = [round(f * epochs) for f in LR_HALVINGS]
+    return base * 0.5 ** sum(epoch >= m for m in milestones)
+
+
+def default_device() -> torch.device:
+    """A CUDA device if one is available, else the CPU."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def _val_metric(val: Mapping[str, Any]) -> float:
+    value = float(val["k=6"]["all"][SELECT_METRIC])
+    return value if math.isfinite(value) else math.inf
+
+
+def train(
+    data_dir: Path | str,
+    model_name: str = "risk_aware",
+    config_name: str = "small",
+    out_dir: Path | str = "runs/predictor",
+    epochs: int = 20,
+    seed: int = 0,
+    *,
+    lr: float = 1e-4,
+    batch_size: int = 32,
+    weight_decay: float = 0.01,
+    grad_clip: float = 1000.0,
+    device: torch.device | str | None = None,
+    resume: bool = False,
+    cache_dir: Path | str | bool | None = True,
+    overrides: Mapping[str, Any] | None = None,
+    on_progress: Callable[[Progress], None] | None = None,
+) -> TrainResult:
+    """Train a model of `MODEL_NAMES` (not the physics ones) on a dataset or run folder.
+
+    Args:
+        data_dir: a dataset folder (manifest split) or a run folder (hash split).
+        model_name: `risk_aware`, `risk_aware_4rq`, `mtr`, `lstm` or `gru`.
+        config_name: `small` or `paper`.
+        out_dir: where the checkpoints go (see the module docstring).
+        epochs: epochs in total (a resumed run continues up to this many).
+        seed: seeds the initialisation, the k-means, the shuffling and dropout.
+        lr: base learning rate (the paper's 1e-4; the small config on a CPU learns faster
+            with about 1e-3).
+        batch_size: samples per step.
+        weight_decay: AdamW's.
+        grad_clip: largest gradient norm (the losses are sums over 50 steps, MTR clips at
+            1000).
+        device: default: CUDA if available, else the CPU.
+        resume: continue from `out_dir/last.json` if it exists (its config must match).
+        cache_dir: the sample cache (see `predictor.samples.load_samples`).
+        overrides: config fields to replace (ablations, e.g. `{"rse": False}`).
+        on_progress: called after every step and every epoch.
+
+    Returns:
+        The `TrainResult`.
+
+    Raises:
+        ValueError: unknown names, an empty training or validation split, a checkpoint to
+            resume that does not match the requested config.
+    """
+    if epochs < 1:
+        raise ValueError(f"epochs must be >= 1, got {epochs}")
+    config = model_config(model_name, config_name, **dict(overrides or {}))
+    dev = torch.device(device) if device is not None else default_device()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cache: Path | None
+    if cache_dir is True:
+        cache = default_cache_dir(data_dir)
+    elif cache_dir is None or cache_dir is False:
+        cache = None
+    else:
+        cache = Path(cache_dir)
+    train_set = load_samples(data_dir, "train", config.task, cache)
+    val_set = load_samples(data_dir, "val", config.task, cache)
+    if len(train_set) == 0 or len(val_set) == 0:
+        raise ValueError(
+            f"{data_dir}: {len(train_set)} training and {len(val_set)} validation samples; "
+            "both splits must be non-empty"
+        )
+
+    torch.manual_seed(seed)
+    points = None
+    if model_name in INTENTION_MODELS:
+        points = dataset_intentions(train_set, config.n_end, seed, cache)
+        save_intentions(out / "intentions.json", points, {"k": config.n_end, "seed": seed})
+    model = build_model(model_name, config, points).to(dev)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
+    trainable: TrainableModel = model  # type: ignore[assignment]
+
+    start, history, best_epoch, best_metric = 0, [], -1, math.inf
+    last_json, _ = checkpoint_paths(out / "last")
+    if resume and last_json.is_file():
+        loaded, info = load_checkpoint(last_json, dev)
+        if info.model_name != model_name or info.config != config:
+            raise ValueError(
+                f"{last_json}: written for model {info.model_name!r} with another config; "
+                "resume with the same model, config and overrides, or another out_dir"
+            )
+        model.load_state_dict(loaded.state_dict())
+        state = load_optimizer(out / "last.optimizer", optimizer)
+        start = int(state["epoch"]) + 1
+        history = list(info.meta.get("history", []))
+        best_epoch = int(state["best_epoch"])
+        best_metric = float(state["best_metric"])
+
+    for epoch in range(start, epochs):
+        t0 = time.perf_counter()
+        epoch_lr = learning_rate(lr, epoch, epochs)
+        for group in optimizer.param_groups:
+            group["lr"] = epoch_lr
+        torch.manual_seed(seed * 1_000_003 + epoch)
+        rng = np.random.default_rng([seed, epoch])
+        steps = math.ceil(len(train_set) / batch_size)
+        sums: dict[str, float] = {}
+        model.train()
+        for step, batch in enumerate(iterate_batches(train_set, batch_size, True, rng, dev)):
+            terms = trainable.loss(batch)
+            optimizer.zero_grad(set_to_none=True)
+            terms.total.backward()  # type: ignore[no-untyped-call]
+            nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+            optimizer.step()
+            floats = terms.as_floats()
+            for k, v in floats.items():
+                sums[k] = sums.get(k, 0.0) + v * len(batch)
+            if on_progress is not None:
+                on_progress(Progress(epoch, epochs, step + 1, steps, epoch_lr, floats))
+        means = {k: v / len(train_set) for k, v in sums.items()}
+        val = evaluate(predict_samples(trainable, val_set, batch_size, dev), val_set)
+        metric = _val_metric(val)
+        improved = metric < best_metric
+        if improved:
+            best_epoch, best_metric = epoch, metric
+        record = {
+            "epoch": epoch,
+            "lr": epoch_lr,
+            "train": means,
+            "val": val,
+            "seconds": time.perf_counter() - t0,
+        }
+        history.append(record)
+        meta = {
+            "epoch": epoch,
+            "best_epoch": best_epoch,
+            "best_metric": best_metric,
+            "history": history,
+            "args": {
+                "data_dir": str(data_dir),
+                "model_name": model_name,
+                "config_name": config_name,
+                "epochs": epochs,
+                "seed": seed,
+                "lr": lr,
+                "batch_size": batch_size,
+                "weight_decay": weight_decay,
+                "grad_clip": grad_clip,
+                "overrides": dict(overrides or {}),
+            },
+            "train_events": len(train_set),
+            "val_events": len(val_set),
+        }
+        info = CheckpointInfo(model_name, config, points, meta)
+        if improved:
+            save_checkpoint(out / "best", model, info)
+        save_checkpoint(out / "last", model, info)
+        save_optimizer(out / "last.optimizer", optimizer, meta)
+        if on_progress is not None:
+            on_progress(Progress(epoch, epochs, steps, steps, epoch_lr, means, val))
+
+    if best_epoch < 0:
+        raise ValueError(f"{out}: nothing was trained (epochs {epochs}, resumed at {start})")
+    return TrainResult(
+        out_dir=out,
+        best=checkpoint_paths(out / "best")[0],
+        last=last_json,
+        best_epoch=best_epoch,
+        best_metric=best_metric,
+        history=history,
+    )
