@@ -6,7 +6,8 @@ All share the `Predictor` interface (`predict(batch) -> Prediction`, agent frame
   reverse a braking vehicle, as the paper's CA does).
 - `RecurrentPredictor("lstm" | "gru")`: a recurrent encoder over the target's history, the
   same kind of encoder over every neighbour's history (max-pooled), and an MLP decoding
-  `n_modes` trajectories with their logits; trained with a winner-takes-all loss.
+  `n_modes` trajectories (residuals on the constant-velocity path) with their logits;
+  trained with a winner-takes-all loss.
 """
 
 from __future__ import annotations
@@ -73,6 +74,9 @@ class RecurrentPredictor(nn.Module):
         self.neighbour_rnn = cell(d_in, h, batch_first=True)
         self.n_modes, self.tf = config.n_modes, config.task.future_steps
         self.decoder = mlp([2 * h, 2 * h, h, self.n_modes * (self.tf * 2 + 1)])
+        # The modes are residuals on the constant-velocity path (as the risk-aware model's
+        # heads are on their anchors): from a zero start they would crawl towards 100+ m.
+        self.prior = PhysicsPredictor("cv", config.task)
 
     def _encode(self, rnn: nn.LSTM | nn.GRU, x: torch.Tensor) -> torch.Tensor:
         _, state = rnn(x)
@@ -93,8 +97,8 @@ class RecurrentPredictor(nn.Module):
         pooled = neighbours.masked_fill(~seen[..., None], neg).max(dim=1).values
         pooled = torch.where(seen.any(dim=1, keepdim=True), pooled, torch.zeros_like(pooled))
         out = self.decoder(torch.cat([target, pooled], dim=-1)).view(b, self.n_modes, -1)
-        trajectories = out[..., : self.tf * 2].reshape(b, self.n_modes, self.tf, 2)
-        return RecurrentOutput(trajectories, out[..., -1])
+        residual = out[..., : self.tf * 2].reshape(b, self.n_modes, self.tf, 2)
+        return RecurrentOutput(residual + self.prior.predict(batch).trajectories, out[..., -1])
 
     def loss_from(self, output: RecurrentOutput, batch: Batch) -> LossTerms:
         """Winner-takes-all loss (`predictor.losses.winner_takes_all_loss`)."""

@@ -1,0 +1,93 @@
+"""Fixtures of the predictor tests: one real hazard run, its samples, a dataset folder."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import torch
+
+from predictor.config import ModelConfig, model_config
+from predictor.intentions import endpoint_intentions
+from predictor.samples import Samples, load_samples
+from tests.conftest import run_cli
+
+EVENTS_OF_RUN = 6
+
+
+@pytest.fixture(scope="session", autouse=True)
+def one_thread() -> Iterator[None]:
+    # On a shared 2-core machine, torch's intra-op threads spin against each other and
+    # against other processes (a step is ~30x slower); one thread is the fast choice.
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real hazard run: ring_merge, 6 events, seed 11 (about 10-30 s)."""
+    out = tmp_path_factory.mktemp("predictor_run") / "ring_merge"
+    done = run_cli(
+        "run",
+        "--net",
+        "ring_merge",
+        "--hazards",
+        str(EVENTS_OF_RUN),
+        "--seed",
+        "11",
+        "--out",
+        str(out),
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    return out
+
+
+@pytest.fixture(scope="session")
+def samples(run_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Samples:
+    return load_samples(run_dir, cache_dir=tmp_path_factory.mktemp("predictor_cache"))
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def make_dataset(run: Path, root: Path, split: dict[str, list[int]]) -> Path:
+    """A dataset folder with one shard (a copy of `run`) and the given split."""
+    shard = root / "shard_0000"
+    shutil.copytree(run, shard)
+    files = {
+        name: sha256(shard / name)
+        for name in ("events.parquet", "tracks.parquet", "lanes.parquet", "run.json")
+    }
+    manifest = {
+        "version": 1,
+        "shards": [
+            {"path": "shard_0000", "net": "ring_merge", "seed": 11, "events": 6, "files": files}
+        ],
+        "split": split,
+    }
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    return root
+
+
+@pytest.fixture(scope="session")
+def dataset_dir(run_dir: Path, samples: Samples, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The run as a dataset folder: 4 training, 1 validation and 1 test event."""
+    ids = [int(i) for i in samples.event_id]
+    split = {"train": ids[:4], "val": ids[4:5], "test": ids[5:], "holdout": []}
+    return make_dataset(run_dir, tmp_path_factory.mktemp("predictor_dataset"), split)
+
+
+def small(model_name: str = "risk_aware", **overrides: object) -> ModelConfig:
+    """The small config without dropout (deterministic tests), 4 endpoint intentions."""
+    return model_config(model_name, "small", **{"dropout": 0.0, "n_end": 4, **overrides})
+
+
+def intentions(samples: Samples, k: int = 4) -> torch.Tensor:
+    return torch.tensor(endpoint_intentions(samples, k, seed=0), dtype=torch.float32)

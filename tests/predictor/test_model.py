@@ -1,0 +1,121 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from predictor.config import ModelConfig, model_config
+from predictor.features import RISK_CHANNELS, TRAJECTORY_LAYOUT
+from predictor.model import RiskAwarePredictor
+from predictor.prediction import batch_nms
+from predictor.samples import Samples
+from tests.predictor.conftest import intentions, small
+
+TF = 50
+
+
+def build(samples: Samples, config: ModelConfig) -> RiskAwarePredictor:
+    torch.manual_seed(0)
+    return RiskAwarePredictor(config, intentions(samples, config.n_end))
+
+
+def test_shapes_through_every_stage(samples: Samples) -> None:
+    config = small(d_decoder=32)  # encoder and decoder widths differ, as in the paper
+    model = build(samples, config)
+    batch = samples.batch(np.arange(4))
+    b, n, m = 4, batch.agents.shape[1], batch.map.shape[1]
+    out = model(batch)
+    enc = out.encoding
+    assert enc.agents.shape == (b, n, 64) and enc.map.shape == (b, m, 64)
+    assert enc.risk is not None and enc.risk.shape == (b, n, 64)
+    assert enc.agents_pos.shape == (b, n, 2) and enc.map_pos.shape == (b, m, 2)
+    assert enc.dense_future.shape == (b, n, TF, len(TRAJECTORY_LAYOUT))
+    q = config.n_end * 3
+    assert len(out.layers) == config.n_decoder_layers
+    for layer in out.layers:
+        assert layer.trajectories.shape == (b, q, TF, len(TRAJECTORY_LAYOUT))
+        assert layer.logits.shape == (b, q)
+        assert layer.risk is not None and layer.risk.shape == (b, q, TF, len(RISK_CHANNELS))
+    pred = model.predict(batch)
+    assert pred.trajectories.shape == (b, 6, TF, 2)
+    torch.testing.assert_close(pred.probabilities.sum(dim=1), torch.ones(b))
+    assert (pred.probabilities[:, :-1] >= pred.probabilities[:, 1:]).all()
+    assert pred.risk is not None and pred.risk.shape == (b, TF, 3)
+    assert pred.mode_risk is not None and pred.mode_risk.shape == (b, 6, TF, 3)
+    assert pred.risk_query is not None and pred.risk_query.shape == (b, 6)
+    assert ((pred.risk_query >= 0) & (pred.risk_query < 3)).all()
+    assert pred.world_trajectories(batch.origin).shape == (b, 6, TF, 2)
+
+
+@pytest.mark.parametrize(
+    ("rse", "erq", "apr"),
+    [(False, False, False), (True, False, False), (False, True, False), (False, False, True)],
+)
+def test_each_switch_alone(samples: Samples, rse: bool, erq: bool, apr: bool) -> None:
+    config = small("mtr", rse=rse, erq=erq, apr=apr, n_end=6)
+    model = build(samples, config)
+    batch = samples.batch(np.arange(3))
+    out = model(batch)
+    assert (out.encoding.risk is not None) == rse
+    q = 6 * (3 if erq else 1)
+    assert out.final.logits.shape == (3, q)
+    assert (out.final.risk is not None) == apr
+    pred = model.predict(batch)
+    assert pred.trajectories.shape == (3, 6, TF, 2)
+    assert (pred.risk is not None) == apr
+    assert (pred.risk_query is not None) == erq
+    terms = model.loss(batch)
+    assert torch.isfinite(terms.total)
+    assert (terms.risk.item() > 0) == apr
+
+
+def test_padding_does_not_change_predictions(samples: Samples) -> None:
+    model = build(samples, small()).eval()
+    index = np.arange(len(samples))
+    trimmed = model.predict(samples.batch(index))
+    padded = model.predict(samples.batch(index, trim=False))
+    torch.testing.assert_close(padded.trajectories, trimmed.trajectories, atol=1e-4, rtol=0)
+    torch.testing.assert_close(padded.probabilities, trimmed.probabilities, atol=1e-5, rtol=0)
+
+
+def test_a_sample_does_not_see_the_rest_of_its_batch(samples: Samples) -> None:
+    model = build(samples, small()).eval()
+    alone = model.predict(samples.batch([2], trim=False))
+    together = model.predict(samples.batch(np.arange(len(samples)), trim=False))
+    torch.testing.assert_close(together.trajectories[2:3], alone.trajectories, atol=1e-4, rtol=0)
+
+
+def test_intention_points_must_fit_the_config(samples: Samples) -> None:
+    with pytest.raises(ValueError, match=r"intention points must be \(4, 2\)"):
+        RiskAwarePredictor(small(), torch.zeros(5, 2))
+
+
+def test_paper_config_forward() -> None:
+    config = model_config("risk_aware", "paper")
+    model = RiskAwarePredictor(config, torch.randn(16, 2) * 20)
+    n_params = sum(p.numel() for p in model.parameters())
+    assert 20e6 < n_params < 200e6
+    assert model.encoder.layers[0].attn.q_proj.in_features == 256
+    assert model.decoder.layers[0].traj_self.attn.q_proj.in_features == 512
+
+
+def nms_case() -> tuple[torch.Tensor, torch.Tensor]:
+    ends = torch.tensor([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0], [10.0, 2.0], [30.0, 0.0]])
+    traj = torch.zeros(1, 5, 3, 2)
+    traj[0, :, -1] = ends
+    scores = torch.tensor([[0.30, 0.25, 0.20, 0.15, 0.10]])
+    return traj, scores
+
+
+def test_nms_suppresses_close_endpoints() -> None:
+    traj, scores = nms_case()
+    keep = batch_nms(traj, scores, n_modes=3, distance=2.5)
+    assert keep.tolist() == [[0, 2, 4]]  # 1 is 1 m from 0, 3 is 2 m from 2
+
+
+def test_nms_fills_up_with_the_best_suppressed() -> None:
+    traj, scores = nms_case()
+    keep = batch_nms(traj, scores, n_modes=4, distance=2.5)
+    assert keep.tolist() == [[0, 2, 4, 1]]
+    with pytest.raises(ValueError, match="cannot keep 6 of 5"):
+        batch_nms(traj, scores, n_modes=6, distance=2.5)

@@ -1,0 +1,223 @@
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from predictor.config import TaskConfig
+from predictor.features import (
+    AGENT_LAYOUT,
+    COLLISION_GROUPS,
+    FUTURE_LAYOUT,
+    MAP_LAYOUT,
+    RISK_CHANNELS,
+    RISK_LAYOUT,
+    collision_group,
+)
+from predictor.samples import (
+    Samples,
+    describe,
+    load_samples,
+    open_source,
+    split_of_event,
+    to_world_frame,
+)
+from tests.predictor.conftest import EVENTS_OF_RUN, make_dataset
+
+TASK = TaskConfig()
+
+
+def tracks_of(run_dir: Path) -> dict[str, np.ndarray]:
+    table = pq.read_table(run_dir / "tracks.parquet")
+    return {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
+
+
+def test_shapes_and_dtypes(samples: Samples) -> None:
+    e, n, th, tf = EVENTS_OF_RUN, TASK.max_agents, TASK.history_steps, TASK.future_steps
+    m, p = TASK.max_polylines, TASK.polyline_points
+    expected = {
+        "agents": ((e, n, th, len(AGENT_LAYOUT)), np.float32),
+        "agents_valid": ((e, n, th), np.bool_),
+        "risk": ((e, n, th, len(RISK_LAYOUT)), np.float32),
+        "map": ((e, m, p, len(MAP_LAYOUT)), np.float32),
+        "map_valid": ((e, m, p), np.bool_),
+        "future": ((e, n, tf, len(FUTURE_LAYOUT)), np.float32),
+        "future_valid": ((e, n, tf), np.bool_),
+        "future_risk": ((e, tf, len(RISK_CHANNELS)), np.float32),
+        "event_id": ((e,), np.int64),
+        "group": ((e,), np.int64),
+        "origin": ((e, 3), np.float64),
+        "target_size": ((e, 2), np.float64),
+    }
+    for name, (shape, dtype) in expected.items():
+        array = samples.arrays()[name]
+        assert array.shape == shape, name
+        assert array.dtype == dtype, name
+    assert describe(samples)["samples"] == e
+
+
+def test_target_is_agent_zero_at_the_origin_heading_x(samples: Samples) -> None:
+    now = samples.agents[:, 0, -1]
+    f = AGENT_LAYOUT.index
+    assert samples.agents_valid[:, 0, -1].all()
+    np.testing.assert_allclose(now[:, f("x")], 0.0, atol=1e-4)
+    np.testing.assert_allclose(now[:, f("y")], 0.0, atol=1e-4)
+    np.testing.assert_allclose(now[:, f("heading_cos")], 1.0, atol=1e-6)
+    np.testing.assert_allclose(now[:, f("heading_sin")], 0.0, atol=1e-6)
+    np.testing.assert_allclose(now[:, f("vy")], 0.0, atol=1e-4)
+    assert (now[:, f("role_target")] == 1.0).all()
+    assert (samples.agents[:, 1:, :, f("role_target")] == 0.0).all()
+    assert (now[:, f("time")] == 0.0).all()
+
+
+def test_named_fields_match_the_tracks(samples: Samples, run_dir: Path) -> None:
+    tracks = tracks_of(run_dir)
+    events = pq.read_table(run_dir / "events.parquet").to_pydict()
+    f = AGENT_LAYOUT.index
+    for i, event_id in enumerate(samples.event_id):
+        rows = (tracks["event_id"] == event_id) & (tracks["frame"] == TASK.onset_frame)
+        target = rows & (tracks["role"] == "target")
+        assert tracks["vehicle_id"][target][0] == events["target_id"][i]
+        speed = tracks["speed"][target][0]
+        assert samples.agents[i, 0, -1, f("vx")] == pytest.approx(speed, abs=1e-3)
+        assert samples.agents[i, 0, -1, f("length")] == pytest.approx(tracks["length"][target][0])
+        # Every other agent seen at the onset: its agent-frame position maps back to the world.
+        for k in range(1, int(samples.agents_valid[i].any(axis=1).sum())):
+            if not samples.agents_valid[i, k, -1]:
+                continue
+            local = samples.agents[i, k, -1, AGENT_LAYOUT.indices("x", "y")]
+            world = to_world_frame(local[None, None], samples.origin[i : i + 1])[0, 0]
+            dist = np.hypot(tracks["x"][rows] - world[0], tracks["y"][rows] - world[1])
+            assert dist.min() < 1e-3
+        assert samples.group[i] == collision_group(events["collision_time"][i])
+
+
+def test_target_future_maps_back_to_the_recorded_track(samples: Samples, run_dir: Path) -> None:
+    tracks = tracks_of(run_dir)
+    xy = samples.future[:, 0][..., FUTURE_LAYOUT.indices("x", "y")]
+    world = to_world_frame(xy, samples.origin)
+    for i, event_id in enumerate(samples.event_id):
+        sel = (tracks["event_id"] == event_id) & (tracks["role"] == "target")
+        frame = tracks["frame"][sel]
+        for j, fr in enumerate(TASK.future_frames):
+            at = frame == fr
+            assert samples.future_valid[i, 0, j] == at.any()
+            if at.any():
+                np.testing.assert_allclose(
+                    world[i, j], [tracks["x"][sel][at][0], tracks["y"][sel][at][0]], atol=1e-3
+                )
+
+
+def test_risk_channels_are_consistent(samples: Samples) -> None:
+    p, _cost, r = (RISK_LAYOUT.index(c) for c in RISK_CHANNELS.fields)
+    target, agents = samples.risk[:, 0], samples.risk[:, 1:]
+    np.testing.assert_allclose(target[..., p], agents[..., p].max(axis=1), atol=1e-6)
+    # R_0 = min(999, sum R_i) over the kept agents (the history risk uses exactly those).
+    np.testing.assert_allclose(
+        target[..., r], np.minimum(1.0, agents[..., r].sum(axis=1)), atol=1e-5
+    )
+    assert (samples.risk[~samples.agents_valid] == 0.0).all()
+    assert ((samples.risk[..., p] >= 0.0) & (samples.risk[..., p] <= 1.0)).all()
+
+
+def test_collision_events_reach_full_future_risk(samples: Samples) -> None:
+    r_max = samples.future_risk[..., RISK_CHANNELS.index("risk")].max(axis=1)
+    collided = samples.group != COLLISION_GROUPS.index("non_collision")
+    assert collided.any() and (~collided).any()
+    np.testing.assert_allclose(r_max[collided], 1.0)
+    assert (r_max <= 1.0).all()
+
+
+def test_map_polylines(samples: Samples) -> None:
+    used = samples.map_valid.any(axis=2)
+    count = used.sum(axis=1)
+    assert (count > 0).all()
+    for i, c in enumerate(count):
+        assert used[i, :c].all() and not used[i, c:].any()  # packed from index 0
+    xy = samples.map[..., MAP_LAYOUT.indices("x", "y")][samples.map_valid]
+    assert (np.hypot(xy[:, 0], xy[:, 1]) <= TASK.map_radius + 1e-3).all()
+    d = samples.map[..., MAP_LAYOUT.indices("dir_x", "dir_y")][samples.map_valid]
+    np.testing.assert_allclose(np.hypot(d[:, 0], d[:, 1]), 1.0, atol=1e-5)
+    # Nearest polylines first.
+    dist = np.where(samples.map_valid, np.hypot(samples.map[..., 0], samples.map[..., 1]), np.inf)
+    nearest = dist.min(axis=2)[0, : count[0]]
+    assert (np.diff(nearest) >= -1e-3).all()
+
+
+def test_batch_trimming_keeps_everything(samples: Samples) -> None:
+    full = samples.batch(np.arange(len(samples)), trim=False)
+    trimmed = samples.batch(np.arange(len(samples)))
+    n, m = trimmed.agents.shape[1], trimmed.map.shape[1]
+    assert n < full.agents.shape[1] and m <= full.map.shape[1]
+    assert not full.agents_valid[:, n:].any() and not full.map_valid[:, m:].any()
+    assert (full.agents[:, :n] == trimmed.agents).all()
+    assert (full.future[:, :n] == trimmed.future).all()
+
+
+def test_the_cache_is_used_and_keyed_by_content(
+    run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cache = tmp_path / "cache"
+    first = load_samples(run_dir, cache_dir=cache)
+    files = sorted(cache.glob("*.npz"))
+    assert len(files) == 1
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("converted again despite the cache")
+
+    monkeypatch.setattr("predictor.samples.samples_from_tables", refuse)
+    again = load_samples(run_dir, cache_dir=cache)
+    for name, value in first.arrays().items():
+        np.testing.assert_array_equal(again.arrays()[name], value)
+    monkeypatch.undo()
+    other = load_samples(run_dir, task=TaskConfig(max_agents=8), cache_dir=cache)
+    assert other.agents.shape[1] == 8
+    assert len(list(cache.glob("*.npz"))) == 2
+
+
+def test_plain_run_folder_is_split_by_event_hash(run_dir: Path, samples: Samples) -> None:
+    parts = {s: load_samples(run_dir, s, cache_dir=None) for s in ("train", "val", "test")}
+    assert sum(len(p) for p in parts.values()) == len(samples)
+    for name, part in parts.items():
+        assert all(split_of_event(int(e)) == name for e in part.event_id)
+    buckets = [split_of_event(i) for i in range(10_000)]
+    assert abs(buckets.count("train") / 10_000 - 0.8) < 0.02
+    assert len(load_samples(run_dir, "holdout", cache_dir=None)) == 0
+    with pytest.raises(ValueError, match="unknown split"):
+        load_samples(run_dir, "validation")
+
+
+def test_dataset_folder_uses_the_manifest_split(dataset_dir: Path, samples: Samples) -> None:
+    source = open_source(dataset_dir)
+    assert source.split is not None and len(source.shards) == 1
+    manifest = json.loads((dataset_dir / "manifest.json").read_text())
+    for name in ("train", "val", "test"):
+        part = load_samples(dataset_dir, name, cache_dir=None)
+        assert sorted(part.event_id.tolist()) == sorted(manifest["split"][name])
+
+
+def test_bad_folders_and_manifests(run_dir: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="neither a dataset folder"):
+        load_samples(tmp_path)
+    bad = make_dataset(run_dir, tmp_path / "bad", {"train": [0]})
+    manifest = json.loads((bad / "manifest.json").read_text())
+    manifest["shards"][0]["files"]["tracks.parquet"] = "0" * 64
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"tracks.parquet: sha256 .* does not match"):
+        load_samples(bad, cache_dir=None)
+    (bad / "manifest.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"manifest\.json: not readable JSON"):
+        load_samples(bad)
+    manifest["split"] = {"training": [0]}
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="split 'training' unknown"):
+        load_samples(bad)
+    shutil.rmtree(bad / "shard_0000")
+    manifest["split"] = {"train": [0]}
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"lacks events\.parquet"):
+        load_samples(bad)
