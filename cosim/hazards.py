@@ -22,17 +22,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import libsumo
 import numpy as np
-import traci
 
 from cosim.drivers import G, VehicleLimits
 from cosim.roads import Path2D, RoadMap
+from cosim.simulation import TRACI_ERRORS
 
 CONFLICT_TYPES = ("rear_end", "cut_in", "merge")
 
-TRACI_ERRORS = (libsumo.TraCIException, traci.TraCIException)
-"""What libsumo and TraCI raise when SUMO refuses a command."""
 
 POST_CONTACT_DECEL = VehicleLimits().mu * G
 """After a collision every vehicle involved brakes at the friction limit (m/s^2)."""
@@ -333,6 +330,14 @@ def move_to(
     angle = (90.0 - math.degrees(heading)) % 360.0
     api.vehicle.moveToXY(vid, "", -1, fx, fy, angle, 2)
     api.vehicle.setPreviousSpeed(vid, speed)
+
+
+def route_left(api: Any, vid: str) -> float:
+    """Metres a vehicle can still drive along its route (to the end of its last edge)."""
+    last = api.vehicle.getRoute(vid)[-1]
+    length = float(api.lane.getLength(f"{last}_0"))
+    d = float(api.vehicle.getDrivingDistance(vid, last, length))
+    return d if d >= 0 else 0.0
 
 
 def remaining_route(api: Any, vid: str) -> list[str]:

@@ -68,6 +68,7 @@ class RunSummary:
     rows: int = 0
     sumo_collisions: int = 0
     teleports: int = 0
+    lost_vehicles: int = 0
     interrupted: bool = False
 
 
@@ -143,6 +144,7 @@ def run(
     summary.mean_vehicles = vehicle_steps / max(summary.steps, 1)
     summary.rows = recorder.rows
     summary.teleports = sim.teleports
+    summary.lost_vehicles = sim.lost_vehicles
     write_run_json(out, net, config, sim.command, summary)
     return summary
 

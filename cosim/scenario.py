@@ -49,6 +49,7 @@ from cosim.hazards import (
     move_to,
     remaining_route,
     restore_route,
+    route_left,
 )
 from cosim.lanes import lanes_table
 from cosim.nets import NetSpec
@@ -59,6 +60,8 @@ from cosim.schema import EVENTS, TRACKS, AtomicParquetWriter, write_table
 from cosim.simulation import Frame, Simulation
 
 STEP = 0.05
+MIN_ROUTE_LEFT = 400.0
+"""Metres of route a target and its hazard vehicle need left to stay on the road for an event."""
 KEEP_LANE_RESPECTING_GAPS = 0b10_0000_0000  # lane-change mode: no own changes; TraCI ones safe
 MANEUVER_NAMES = (
     "braking_only",
@@ -113,6 +116,7 @@ class HazardSummary:
     real_time_factor: float = 0.0
     events_per_hour: float = 0.0
     teleports: int = 0
+    lost_vehicles: int = 0
     stopped_reason: str = ""
     interrupted: bool = False
 
@@ -270,6 +274,7 @@ class HazardRunner:
         s.real_time_factor = s.simulated_time / max(s.wall_time, 1e-9)
         s.events_per_hour = s.events / max(s.wall_time, 1e-9) * 3600.0
         s.teleports = sim.teleports
+        s.lost_vehicles = sim.lost_vehicles
         write_run_json(self.out, self.net, cfg, sim.command, s)
         return s
 
@@ -426,10 +431,15 @@ class HazardRunner:
         if lane is None or lane.internal:
             return
         self._keep_right_for_merge(slot, lane)
+        # Both must stay on the road through the window: a vehicle driven past the end of its
+        # route would leave SUMO's network.
+        if route_left(self.api, target) < MIN_ROUTE_LEFT:
+            return
         candidates = [
             c for c in find_candidates(self.api, target, self.merge_from, self.p)
             if c.conflict_type == slot.wanted and c.vehicle_id in index
             and c.vehicle_id not in self.busy and c.vehicle_id not in targets
+            and route_left(self.api, c.vehicle_id) >= MIN_ROUTE_LEFT
         ]  # fmt: skip
         if not candidates:
             return

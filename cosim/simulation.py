@@ -9,6 +9,7 @@ radians (0 = +x, counter-clockwise) instead of navigational degrees.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shutil
 from collections.abc import Sequence
@@ -17,13 +18,20 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal
 
+import libsumo
 import numpy as np
+import traci
 import traci.constants as tc
 
 from cosim.nets import NetSpec
 from cosim.sumo_options import STEP_LENGTH, sumo_args
 
 Backend = Literal["libsumo", "traci"]
+
+INVALID_COORDINATE = -1e9
+"""Below this a coordinate is SUMO's invalid value (-2^30), not a position."""
+TRACI_ERRORS = (libsumo.TraCIException, traci.TraCIException)
+"""What libsumo and TraCI raise when SUMO refuses a command."""
 
 _VEHICLE_VARS = (
     tc.VAR_POSITION,
@@ -174,6 +182,8 @@ class Simulation:
         self._vclass: list[str] = []
         self._open = False
         self._time = 0.0
+        self.lost_vehicles = 0
+        """Vehicles dropped because SUMO no longer had them on the road (see `step`)."""
         self.kinematics: dict[str, tuple[float, float, float]] = {}
         """(speed, accel, yaw_rate) of vehicles the project drives itself with `moveToXY`, for
         the next frame: SUMO infers their speed from the displacement and reports no
@@ -250,6 +260,15 @@ class Simulation:
         results = api.vehicle.getAllSubscriptionResults()
         for vid in arrived:  # libsumo may still hold the last values of a vehicle that left
             results.pop(vid, None)
+        # A vehicle that is no longer on the road (moved off it, or gone without an arrival)
+        # reports SUMO's invalid value (-2^30) for its position, step after step: drop it.
+        lost = [v for v, r in results.items() if r[tc.VAR_POSITION][0] < INVALID_COORDINATE]
+        for vid in lost:
+            del results[vid]
+            self._static.pop(vid, None)
+            with contextlib.suppress(*TRACI_ERRORS):
+                api.vehicle.unsubscribe(vid)
+        self.lost_vehicles += len(lost)
         return self._frame(results)
 
     def _frame(self, results: dict[str, dict[int, Any]]) -> Frame:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -44,19 +45,21 @@ def fcd_positions(path: Path) -> dict[tuple[int, str], tuple[float, float, float
     return out
 
 
-def test_recording_matches_sumo_fcd_output(libsumo_run: Path, tmp_path: Path) -> None:
-    spec = nets.bundled(NET)
-    fcd = tmp_path / "fcd.xml"
-    args = sumo_args(spec.net_file, spec.route_files, SEED, extra=[
-        "--end", str(DURATION), "--fcd-output", str(fcd), "--precision", "6",
+def compare_with_fcd(run_dir: Path, net: str, seed: int, duration: float, tmp: Path) -> int:
+    """Check a recording against SUMO's --fcd-output of the same run; return the rows."""
+    spec = nets.bundled(net)
+    fcd = tmp / "fcd.xml"
+    args = sumo_args(spec.net_file, spec.route_files, seed, extra=[
+        "--end", str(duration), "--fcd-output", str(fcd), "--precision", "6",
     ])  # fmt: skip
     subprocess.run([sumo_binary("sumo"), *args], check=True, capture_output=True)
     ref = fcd_positions(fcd)
-    t = pq.read_table(libsumo_run / "trajectories.parquet").to_pydict()
-    assert len(t["step"]) > 1000
-    # SUMO reports the front bumper; the recording holds the footprint centre.
+    t = pq.read_table(run_dir / "trajectories.parquet").to_pydict()
+    # Exactly the vehicles SUMO has on the road at each step: none missing, no ghosts of
+    # vehicles that have left.
     keys = list(zip(t["step"], t["vehicle_id"], strict=True))
     assert set(keys) == set(ref)
+    # SUMO reports the front bumper; the recording holds the footprint centre.
     fx, fy, fa = (np.array([ref[k][i] for k in keys]) for i in range(3))
     heading = np.asarray(t["heading"])
     half = 0.5 * np.asarray(t["length"])
@@ -65,6 +68,18 @@ def test_recording_matches_sumo_fcd_output(libsumo_run: Path, tmp_path: Path) ->
     assert np.max(np.hypot(cx - np.asarray(t["x"]), cy - np.asarray(t["y"]))) < 0.01
     dh = np.degrees(np.abs(wrap_angle(heading - navigational_to_heading(fa))))
     assert np.max(dh) < 0.1
+    return len(keys)
+
+
+def test_recording_matches_sumo_fcd_output(libsumo_run: Path, tmp_path: Path) -> None:
+    assert compare_with_fcd(libsumo_run, NET, SEED, DURATION, tmp_path) > 1000
+
+
+def test_recording_matches_fcd_where_vehicles_arrive(tmp_path: Path) -> None:
+    run(nets.bundled("urban_intersection"), RunConfig(duration=120.0, seed=3), tmp_path)
+    assert compare_with_fcd(tmp_path, "urban_intersection", 3, 120.0, tmp_path) > 1000
+    doc = json.loads((tmp_path / "run.json").read_text())
+    assert doc["summary"]["lost_vehicles"] == 0
 
 
 def test_recording_is_physically_consistent(libsumo_run: Path) -> None:
@@ -126,8 +141,6 @@ def test_traci_backend_records_what_libsumo_records(libsumo_run: Path, tmp_path:
 
 
 def test_run_json_describes_the_run(libsumo_run: Path) -> None:
-    import json
-
     doc = json.loads((libsumo_run / "run.json").read_text())
     assert doc["net"] == NET
     assert doc["config"]["seed"] == SEED
