@@ -62,6 +62,8 @@ class RecurrentOutput:
 class RecurrentPredictor(nn.Module):
     """LSTM or GRU encoder-decoder with neighbour pooling."""
 
+    input_scale: torch.Tensor
+
     def __init__(self, kind: str, config: ModelConfig) -> None:
         super().__init__()
         if kind not in RECURRENT_MODELS:
@@ -77,6 +79,8 @@ class RecurrentPredictor(nn.Module):
         # The modes are residuals on the constant-velocity path (as the risk-aware model's
         # heads are on their anchors): from a zero start they would crawl towards 100+ m.
         self.prior = PhysicsPredictor("cv", config.task)
+        scale = torch.cat([torch.from_numpy(AGENT_LAYOUT.inverse_scales()), torch.ones(1)])
+        self.register_buffer("input_scale", scale, persistent=False)
 
     def _encode(self, rnn: nn.LSTM | nn.GRU, x: torch.Tensor) -> torch.Tensor:
         _, state = rnn(x)
@@ -88,6 +92,7 @@ class RecurrentPredictor(nn.Module):
         """Trajectories and logits of every mode."""
         valid = batch.agents_valid
         x = torch.cat([batch.agents, valid[..., None].to(batch.agents.dtype)], dim=-1)
+        x = x * self.input_scale
         b, n, th, f = x.shape
         target = self._encode(self.target_rnn, x[:, 0])
         neighbours = self._encode(self.neighbour_rnn, x[:, 1:].reshape(b * (n - 1), th, f))

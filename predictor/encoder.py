@@ -74,6 +74,9 @@ class SceneEncoder(nn.Module):
     """PolyEnc for agents, map and (with RSE) risk, the Transformer encoder, the dense head."""
 
     future_times: torch.Tensor
+    agent_input_scale: torch.Tensor
+    map_input_scale: torch.Tensor
+    risk_input_scale: torch.Tensor
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -94,6 +97,13 @@ class SceneEncoder(nn.Module):
         self.dense_head = mlp([d, d, tf * len(TRAJECTORY_LAYOUT)])
         self.dense_future_encoder = mlp([tf * 4, d, d])
         self.dense_fusion = mlp([2 * d, d, d])
+        # Inputs enter at about unit scale (`FieldLayout.scales`); the trailing 1 is the
+        # valid flag.
+        for name, layout in (("agent", AGENT_LAYOUT), ("map", MAP_LAYOUT), ("risk", RISK_LAYOUT)):
+            scale = torch.from_numpy(layout.inverse_scales())
+            if name != "map":
+                scale = torch.cat([scale, torch.ones(1)])
+            self.register_buffer(f"{name}_input_scale", scale, persistent=False)
         self.register_buffer(
             "future_times",
             torch.tensor(config.task.future_times, dtype=torch.float32),
@@ -121,8 +131,8 @@ class SceneEncoder(nn.Module):
         """Encode a batch."""
         a_valid_steps = batch.agents_valid
         a_in = torch.cat([batch.agents, a_valid_steps[..., None].to(batch.agents.dtype)], dim=-1)
-        f_a = self.agent_encoder(a_in, a_valid_steps)
-        f_m = self.map_encoder(batch.map, batch.map_valid)
+        f_a = self.agent_encoder(a_in * self.agent_input_scale, a_valid_steps)
+        f_m = self.map_encoder(batch.map * self.map_input_scale, batch.map_valid)
         a_valid = a_valid_steps.any(dim=-1)
         m_valid = batch.map_valid.any(dim=-1)
         a_pos = agent_positions(batch.agents, a_valid_steps)
@@ -132,7 +142,7 @@ class SceneEncoder(nn.Module):
         valid = [a_valid, m_valid]
         if self.risk_encoder is not None:
             r_in = torch.cat([batch.risk, a_valid_steps[..., None].to(batch.risk.dtype)], dim=-1)
-            tokens.append(self.risk_encoder(r_in, a_valid_steps))
+            tokens.append(self.risk_encoder(r_in * self.risk_input_scale, a_valid_steps))
             positions.append(a_pos)
             valid.append(a_valid)
         x = torch.cat(tokens, dim=1)

@@ -8,7 +8,7 @@ in the package indexes a feature axis by a bare number.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
@@ -23,14 +23,26 @@ class FieldLayout:
     Attributes:
         name: what the layout describes (for error messages).
         fields: the field names, in order along the feature axis.
+        scales: a typical magnitude of each field (in its unit), by name; a network divides
+            its inputs by these so that metres, m/s and one-hots all enter at about 1.
+            Empty for layouts that are outputs.
     """
 
     name: str
     fields: tuple[str, ...]
+    scales: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if len(set(self.fields)) != len(self.fields):
             raise ValueError(f"{self.name}: duplicate field names in {self.fields}")
+        if self.scales and set(self.scales) != set(self.fields):
+            raise ValueError(
+                f"{self.name}: scales must name every field exactly; missing "
+                f"{sorted(set(self.fields) - set(self.scales))}, unknown "
+                f"{sorted(set(self.scales) - set(self.fields))}"
+            )
+        if any(not v > 0 for v in self.scales.values()):
+            raise ValueError(f"{self.name}: scales must be > 0")
 
     def __len__(self) -> int:
         return len(self.fields)
@@ -51,6 +63,16 @@ class FieldLayout:
     def indices(self, *fields: str) -> list[int]:
         """Positions of several fields, in the order given."""
         return [self.index(f) for f in fields]
+
+    def inverse_scales(self) -> AnyArray:
+        """`(len(self),)` float32: 1 / scale of each field, in feature order.
+
+        Raises:
+            ValueError: the layout has no scales.
+        """
+        if not self.scales:
+            raise ValueError(f"{self.name} has no input scales")
+        return np.array([1.0 / self.scales[f] for f in self.fields], dtype=np.float32)
 
     def stack(self, values: Mapping[str, AnyArray], dtype: type = np.float32) -> AnyArray:
         """The feature tensor `(..., len(self))` from one array `(...)` per field.
@@ -120,6 +142,22 @@ AGENT_LAYOUT = FieldLayout(
         *(f"role_{r}" for r in ROLES),
         "time",  # s relative to the onset
     ),
+    {
+        "x": 20.0,
+        "y": 20.0,
+        "heading_sin": 1.0,
+        "heading_cos": 1.0,
+        "vx": 10.0,
+        "vy": 10.0,
+        "ax": 3.0,
+        "ay": 3.0,
+        "yaw_rate": 0.2,
+        "length": 5.0,
+        "width": 2.0,
+        **{f"type_{t}": 1.0 for t in VEHICLE_TYPES},
+        **{f"role_{r}": 1.0 for r in ROLES},
+        "time": 1.0,
+    },
 )
 """Per agent and history step. Rows of absent steps are all zero (see the valid mask)."""
 
@@ -128,7 +166,11 @@ RISK_CHANNELS = FieldLayout("risk channels", ("p", "cost", "risk"))
 for an agent (p_i, cost_i / 999, R_i / 999); for the target (max_i p_i, cost of the riskiest
 agent / 999, R_0 / 999). The cost channel is not capped."""
 
-RISK_LAYOUT = FieldLayout("risk features", (*RISK_CHANNELS.fields, "time"))
+RISK_LAYOUT = FieldLayout(
+    "risk features",
+    (*RISK_CHANNELS.fields, "time"),
+    {"p": 1.0, "cost": 1.0, "risk": 1.0, "time": 1.0},
+)
 """Per agent and history step: the risk channels and the step's time (s relative to onset)."""
 
 MAP_LAYOUT = FieldLayout(
@@ -141,6 +183,7 @@ MAP_LAYOUT = FieldLayout(
         "lane_width",  # m
         "internal",  # 1 on a junction-internal lane
     ),
+    {"x": 20.0, "y": 20.0, "dir_x": 1.0, "dir_y": 1.0, "lane_width": 4.0, "internal": 1.0},
 )
 """Per polyline point."""
 

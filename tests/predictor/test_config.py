@@ -108,6 +108,16 @@ def test_layouts_stack_by_name_only() -> None:
         AGENT_LAYOUT.index("type_truck")
 
 
+def test_input_scales_name_every_field() -> None:
+    scales = AGENT_LAYOUT.inverse_scales()
+    assert scales.shape == (len(AGENT_LAYOUT),)
+    assert scales[AGENT_LAYOUT.index("x")] == pytest.approx(1 / 20)
+    with pytest.raises(ValueError, match=r"missing \['b'\]"):
+        FieldLayout("demo", ("a", "b"), {"a": 1.0})
+    with pytest.raises(ValueError, match="has no input scales"):
+        FieldLayout("demo", ("a",)).inverse_scales()
+
+
 def test_collision_groups() -> None:
     assert [collision_group(t) for t in (None, 0.05, 1.0, 1.5, 2.0, 3.0, 5.0)] == [
         0,
