@@ -44,6 +44,8 @@ class TaskConfig:
         future_steps: model steps of future.
         future_offset: recorded frames from the onset to the first future step.
         max_agents: agents per sample, the target (always index 0) included.
+        max_others: other vehicles whose ground-truth futures a sample keeps for the safety
+            metrics (nearest to the target over the future first).
         map_radius: lane points farther than this from the target at t0 are dropped (m).
         max_polylines: map polylines kept per sample (nearest first).
         polyline_points: points P per polyline.
@@ -58,6 +60,7 @@ class TaskConfig:
     future_steps: int = 50
     future_offset: int = 1
     max_agents: int = 32
+    max_others: int = 32
     map_radius: float = 100.0
     max_polylines: int = 96
     polyline_points: int = 10

@@ -190,6 +190,14 @@ MAP_LAYOUT = FieldLayout(
 FUTURE_LAYOUT = FieldLayout("future states", ("x", "y", "vx", "vy"))
 """Ground-truth future per agent and future step, agent frame (m, m/s)."""
 
+OTHERS_LAYOUT = FieldLayout(
+    "other vehicles' futures",
+    ("x", "y", "heading", "speed", "yaw_rate", "length", "width", "mass"),
+)
+"""Ground-truth future of every other vehicle per future step, for the safety metrics:
+position (m) and heading (rad, relative to the target's at t0) in the agent frame, speed
+(m/s), yaw rate (rad/s), footprint (m) and mass (kg, `risk.mass_of_vclass`)."""
+
 COLLISION_GROUPS: tuple[str, ...] = (
     "non_collision",
     "collision_1s",

@@ -8,9 +8,11 @@ import numpy as np
 import torch
 
 from predictor._types import AnyArray, FloatArray
+from predictor.config import TaskConfig
 from predictor.features import COLLISION_GROUPS, FUTURE_LAYOUT
 from predictor.metrics import metrics_by_group
 from predictor.prediction import Prediction, Predictor
+from predictor.safety import safety_metrics
 from predictor.samples import Samples, to_world_frame
 
 
@@ -75,6 +77,31 @@ def predict_samples(
         mode_risk=cat("mode_risk"),
         risk_query=cat("risk_query"),
         origin=samples.origin,
+    )
+
+
+def evaluate_safety(
+    predictions: SamplePredictions,
+    samples: Samples,
+    task: TaskConfig,
+    risk_levels: tuple[float, ...] = (),
+) -> dict[str, float]:
+    """The tailored safety-critical metrics (`predictor.safety.safety_metrics`), k = 6.
+
+    Args:
+        predictions: from `predict_samples`.
+        samples: the same samples.
+        task: their `TaskConfig`.
+        risk_levels: the model's risk intentions (ERQ models), for the per-level table.
+    """
+    return safety_metrics(
+        predictions.trajectories,
+        predictions.probabilities,
+        samples,
+        task,
+        risk_query=predictions.risk_query if risk_levels else None,
+        risk_levels=risk_levels,
+        mode_risk=predictions.mode_risk,
     )
 
 

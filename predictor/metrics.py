@@ -6,7 +6,7 @@ over those k (`top_k`); k = 1 is the single most probable mode. Per-sample funct
 `(N,)`; `classical_metrics` averages them, `metrics_by_group` per collision group.
 
 The tailored safety-critical metrics (risk, collision velocity and time, collision miss rate,
-collision probability) are not implemented yet.
+collision probability) are in `predictor.safety`.
 """
 
 from __future__ import annotations

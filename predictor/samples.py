@@ -20,9 +20,16 @@ Th = `history_steps`, Tf = `future_steps`, M = `max_polylines`, P = `polyline_po
 | group | (E,) | int64 | index into `COLLISION_GROUPS` |
 | origin | (E, 3) | float64 | the target's world x, y (m) and heading (rad) at t0 |
 | target_size | (E, 2) | float64 | the target's length and width (m) |
+| target_mass | (E,) | float64 | the target's mass (kg) |
+| others_future | (E, V, Tf, len(OTHERS_LAYOUT)) | float32 | every other vehicle's future |
+| others_valid | (E, V, Tf) | bool | that vehicle is recorded at that future step |
+| collision_time | (E,) | float64 | seconds after onset of the target's first contact (NaN: none) |
+| collision_rel_speed | (E,) | float64 | relative speed at that contact (m/s; NaN: none) |
 
 The future risk is computed against every recorded vehicle (not only the N kept agents)
-following its ground-truth future, so it is the r_gt of `shared/spec/metrics.md`.
+following its ground-truth future, so it is the r_gt of `shared/spec/metrics.md`. The
+`others_*` arrays (V = `max_others`, nearest to the target over the future first) are what
+the safety metrics move a predicted target against; they are never model inputs.
 """
 
 from __future__ import annotations
@@ -48,6 +55,7 @@ from predictor.features import (
     COLLISION_GROUPS,
     FUTURE_LAYOUT,
     MAP_LAYOUT,
+    OTHERS_LAYOUT,
     RISK_CHANNELS,
     RISK_LAYOUT,
     ROLES,
@@ -56,13 +64,13 @@ from predictor.features import (
     collision_group,
 )
 
-SAMPLES_FORMAT = 1
+SAMPLES_FORMAT = 2
 """Version of the sample arrays; part of the cache key, bump it when the conversion changes."""
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")
 """Split names a manifest may hold."""
 
-EVENT_COLUMNS = ("event_id", "target_id", "collision_time")
+EVENT_COLUMNS = ("event_id", "target_id", "collision_time", "collision_rel_speed")
 TRACK_COLUMNS = (
     "event_id",
     "frame",
@@ -98,6 +106,11 @@ class Samples:
     group: IntArray
     origin: FloatArray
     target_size: FloatArray
+    target_mass: FloatArray
+    others_future: AnyArray
+    others_valid: BoolArray
+    collision_time: FloatArray
+    collision_rel_speed: FloatArray
 
     def __len__(self) -> int:
         return int(self.event_id.shape[0])
@@ -149,7 +162,8 @@ class Samples:
 class Batch:
     """A batch of B samples as tensors: the `Samples` arrays with B in place of E.
 
-    Float arrays are float32 except `origin` and `target_size` (float64); masks are bool.
+    Float arrays are float32 except `origin`, `target_size`, `target_mass` and the collision
+    labels (float64); masks are bool.
     """
 
     agents: torch.Tensor
@@ -164,6 +178,11 @@ class Batch:
     group: torch.Tensor
     origin: torch.Tensor
     target_size: torch.Tensor
+    target_mass: torch.Tensor
+    others_future: torch.Tensor
+    others_valid: torch.Tensor
+    collision_time: torch.Tensor
+    collision_rel_speed: torch.Tensor
 
     @staticmethod
     def from_samples(samples: Samples, device: torch.device | str = "cpu") -> Batch:
@@ -210,6 +229,11 @@ def empty_samples(task: TaskConfig) -> Samples:
         group=np.zeros((0,), np.int64),
         origin=np.zeros((0, 3), np.float64),
         target_size=np.zeros((0, 2), np.float64),
+        target_mass=np.zeros((0,), np.float64),
+        others_future=np.zeros((0, task.max_others, tf, len(OTHERS_LAYOUT)), np.float32),
+        others_valid=np.zeros((0, task.max_others, tf), np.bool_),
+        collision_time=np.zeros((0,), np.float64),
+        collision_rel_speed=np.zeros((0,), np.float64),
     )
 
 
@@ -441,6 +465,7 @@ def _states(w: _Window, rows: IntArray, frames: IntArray, masses: FloatArray) ->
 def _event_sample(
     event_id: int,
     collision_time: float | None,
+    collision_rel_speed: float | None,
     w: _Window,
     lanes: LanePoints,
     task: TaskConfig,
@@ -536,6 +561,32 @@ def _event_sample(
     )
     future_risk = (future_feats.target * valid_f[0, :, None]).astype(np.float32)
 
+    # Every other vehicle's ground-truth future, nearest to the target over the future first.
+    v_max = task.max_others
+    valid_o = w.valid[np.ix_(everyone, fut)]
+    gap = np.hypot(
+        w.x[np.ix_(everyone, fut)] - w.x[0, fut], w.y[np.ix_(everyone, fut)] - w.y[0, fut]
+    )
+    nearest = np.where(valid_o & valid_f[0], gap, np.inf).min(axis=1)
+    keep = everyone[np.argsort(nearest, kind="stable")][:v_max]
+    keep = keep[np.isfinite(np.sort(nearest, kind="stable")[:v_max])]
+    sel_o = np.ix_(keep, fut)
+    xy_o = to_agent_frame(np.stack([w.x[sel_o], w.y[sel_o]], axis=-1), origin)
+    others_values = {
+        "x": xy_o[..., 0],
+        "y": xy_o[..., 1],
+        "heading": _wrap(w.heading[sel_o] - origin[2]),
+        "speed": w.speed[sel_o],
+        "yaw_rate": w.yaw_rate[sel_o],
+        "length": w.length[sel_o],
+        "width": w.width[sel_o],
+        "mass": np.broadcast_to(masses[keep][:, None], xy_o.shape[:2]),
+    }
+    others_future = np.zeros((v_max, len(fut), len(OTHERS_LAYOUT)), np.float32)
+    others_future[: len(keep)] = OTHERS_LAYOUT.stack(others_values) * w.valid[sel_o][..., None]
+    others_valid = np.zeros((v_max, len(fut)), np.bool_)
+    others_valid[: len(keep)] = w.valid[sel_o]
+
     map_feats, map_valid = map_polylines(lanes, origin, task)
     return {
         "agents": agents,
@@ -550,6 +601,15 @@ def _event_sample(
         "group": np.asarray(collision_group(collision_time), dtype=np.int64),
         "origin": origin,
         "target_size": np.array([w.length[0, onset], w.width[0, onset]]),
+        "target_mass": np.asarray(masses[0], dtype=np.float64),
+        "others_future": others_future,
+        "others_valid": others_valid,
+        "collision_time": np.asarray(
+            np.nan if collision_time is None else collision_time, dtype=np.float64
+        ),
+        "collision_rel_speed": np.asarray(
+            np.nan if collision_rel_speed is None else collision_rel_speed, dtype=np.float64
+        ),
     }
 
 
@@ -592,8 +652,12 @@ def samples_from_tables(
     order = np.argsort(columns["event_id"], kind="stable")
     sorted_ids = columns["event_id"][order]
     parts: list[dict[str, AnyArray]] = []
-    for event_id, target_id, collision_time in zip(
-        ev["event_id"], ev["target_id"], ev["collision_time"], strict=True
+    for event_id, target_id, collision_time, rel_speed in zip(
+        ev["event_id"],
+        ev["target_id"],
+        ev["collision_time"],
+        ev["collision_rel_speed"],
+        strict=True,
     ):
         lo, hi = np.searchsorted(sorted_ids, [event_id, event_id + 1])
         if lo == hi:
@@ -601,7 +665,7 @@ def samples_from_tables(
         take = order[lo:hi]
         cols = {k: v[take] for k, v in columns.items() if k not in ("event_id", "vehicle_id")}
         w = _window(event_id, target_id, cols, columns["vehicle_id"][take], task.n_frames)
-        parts.append(_event_sample(event_id, collision_time, w, lane_points, task))
+        parts.append(_event_sample(event_id, collision_time, rel_speed, w, lane_points, task))
     if not parts:
         return empty_samples(task)
     names = [f.name for f in fields(Samples)]

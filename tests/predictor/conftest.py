@@ -6,14 +6,17 @@ import hashlib
 import json
 import shutil
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+import pyarrow as pa
 import pytest
 import torch
 
-from predictor.config import ModelConfig, model_config
+from predictor.config import ModelConfig, TaskConfig, model_config
 from predictor.intentions import endpoint_intentions
-from predictor.samples import Samples, load_samples
+from predictor.samples import TRACK_COLUMNS, Samples, load_samples, samples_from_tables
 from tests.conftest import run_cli
 
 EVENTS_OF_RUN = 6
@@ -91,3 +94,73 @@ def small(model_name: str = "risk_aware", **overrides: object) -> ModelConfig:
 
 def intentions(samples: Samples, k: int = 4) -> torch.Tensor:
     return torch.tensor(endpoint_intentions(samples, k, seed=0), dtype=torch.float32)
+
+
+HEADING, START = 0.7, np.array([100.0, 50.0])
+"""The synthetic scenes' road: a straight lane through START along HEADING (rad)."""
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A synthetic vehicle on the straight lane: `ahead` m ahead of the target at t0,
+    `speed` (m/s) at t0 and constant `accel` (m/s^2)."""
+
+    vehicle_id: str
+    role: str
+    ahead: float
+    speed: float
+    accel: float = 0.0
+
+
+def synthetic_scene(
+    vehicles: list[Vehicle],
+    collision_time: float | None = None,
+    collision_rel_speed: float | None = None,
+) -> Samples:
+    """One event of straight-line motion on one lane, converted by `samples_from_tables`."""
+    t = (np.arange(200) - 100) / 20.0
+    direction = np.array([np.cos(HEADING), np.sin(HEADING)])
+    rows: dict[str, list[object]] = {c: [] for c in (*TRACK_COLUMNS, "t", "lane_id")}
+    for v in vehicles:
+        s = v.ahead + v.speed * t + 0.5 * v.accel * t**2
+        xy = START + s[:, None] * direction
+        for f in range(200):
+            row = {
+                "event_id": 0,
+                "frame": f,
+                "t": t[f],
+                "role": v.role,
+                "vehicle_id": v.vehicle_id,
+                "x": xy[f, 0],
+                "y": xy[f, 1],
+                "heading": HEADING,
+                "speed": v.speed + v.accel * t[f],
+                "accel": v.accel,
+                "yaw_rate": 0.0,
+                "length": 4.5,
+                "width": 1.8,
+                "lane_id": "l0",
+                "vclass": "passenger",
+            }
+            for key, value in row.items():
+                rows[key].append(value)
+    tracks = pa.table(rows).set_column(1, "frame", pa.array(rows["frame"], pa.int32()))
+    target = next(v.vehicle_id for v in vehicles if v.role == "target")
+    events = pa.table(
+        {
+            "event_id": [0],
+            "target_id": [target],
+            "collision_time": pa.array([collision_time], pa.float64()),
+            "collision_rel_speed": pa.array([collision_rel_speed], pa.float64()),
+        }
+    )
+    line = [START - 200 * direction, START + 400 * direction]
+    lanes = pa.table(
+        {
+            "lane_id": ["l0"],
+            "centerline": [[{"x": float(p[0]), "y": float(p[1])} for p in line]],
+            "internal": [False],
+            "width": [3.5],
+        }
+    )
+    return samples_from_tables(events, tracks, lanes, TaskConfig())

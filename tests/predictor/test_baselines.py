@@ -1,87 +1,23 @@
 from __future__ import annotations
 
 import numpy as np
-import pyarrow as pa
 import pytest
 import torch
 
 from predictor.baselines import PhysicsPredictor, RecurrentPredictor
 from predictor.config import TaskConfig, model_config
 from predictor.metrics import min_ade
-from predictor.samples import Samples, samples_from_tables
+from predictor.samples import Samples
+from tests.predictor.conftest import HEADING, START, Vehicle, synthetic_scene
 
 TASK = TaskConfig()
-HEADING, START = 0.7, np.array([100.0, 50.0])
 
 
 def straight_scene(speed: float, accel: float) -> Samples:
-    """One event: a target driving straight along HEADING with constant acceleration, a
-    background car 30 m ahead at the same speed, and one lane under both."""
-    t = (np.arange(200) - 100) / 20.0
-    direction = np.array([np.cos(HEADING), np.sin(HEADING)])
-    rows: dict[str, list[object]] = {
-        c: []
-        for c in (
-            "event_id",
-            "frame",
-            "t",
-            "role",
-            "vehicle_id",
-            "x",
-            "y",
-            "heading",
-            "speed",
-            "accel",
-            "yaw_rate",
-            "length",
-            "width",
-            "lane_id",
-            "vclass",
-        )
-    }
-    for vid, role, ahead in (("a", "target", 0.0), ("b", "background", 30.0)):
-        s = ahead + speed * t + 0.5 * accel * t**2
-        xy = START + s[:, None] * direction
-        for f in range(200):
-            for key, value in (
-                ("event_id", 0),
-                ("frame", f),
-                ("t", t[f]),
-                ("role", role),
-                ("vehicle_id", vid),
-                ("x", xy[f, 0]),
-                ("y", xy[f, 1]),
-                ("heading", HEADING),
-                ("speed", speed + accel * t[f]),
-                ("accel", accel),
-                ("yaw_rate", 0.0),
-                ("length", 4.5),
-                ("width", 1.8),
-                ("lane_id", "l0"),
-                ("vclass", "passenger"),
-            ):
-                rows[key].append(value)
-    tracks = pa.table(rows).cast(
-        pa.schema(
-            [
-                (k, pa.int32() if k == "frame" else pa.table({k: rows[k]}).schema.field(k).type)
-                for k in rows
-            ]
-        )
+    """A target driving straight with constant acceleration, a car 30 m ahead."""
+    return synthetic_scene(
+        [Vehicle("a", "target", 0.0, speed, accel), Vehicle("b", "background", 30.0, speed)]
     )
-    events = pa.table(
-        {"event_id": [0], "target_id": ["a"], "collision_time": pa.array([None], pa.float64())}
-    )
-    line = [START - 200 * direction, START + 400 * direction]
-    lanes = pa.table(
-        {
-            "lane_id": ["l0"],
-            "centerline": [[{"x": float(p[0]), "y": float(p[1])} for p in line]],
-            "internal": [False],
-            "width": [3.5],
-        }
-    )
-    return samples_from_tables(events, tracks, lanes, TASK)
 
 
 def target_future(samples: Samples) -> np.ndarray:

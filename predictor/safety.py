@@ -1,0 +1,271 @@
+"""The tailored safety-critical metrics of `shared/spec/metrics.md`.
+
+Every model alike: the target's footprint (its true length and width, heading from the
+tangent of the predicted path, speed from its steps) moves along each predicted mode while
+every other vehicle follows its ground-truth future (`Samples.others_future`); `risk`
+computes R_0 per future step (`risk.pairwise_risk`) and the first contact with any vehicle
+(`risk.first_contact`). Shapes: E samples, K modes, Tf future steps, V other vehicles.
+
+Conventions of the spec: the risk of a mode r_m = max over steps of R_0 / 999; a mode that
+makes no contact has contact time 5 s and relative speed 0; k = 1 is the most probable mode,
+k = 6 the best of the top 6 (probabilities renormalised over them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+import risk
+from predictor._types import AnyArray, BoolArray, FloatArray, IntArray
+from predictor.config import TaskConfig
+from predictor.features import COLLISION_GROUPS, OTHERS_LAYOUT, RISK_CHANNELS
+from predictor.metrics import top_k
+from predictor.samples import Samples
+
+HORIZON = 5.0
+"""Contact time (s) given to a mode that makes no contact."""
+RISK_MISS = 0.15
+"""|r_m - r_gt| above this (normalised risk) is a risk miss."""
+VELOCITY_MISS = 2.5
+"""Collision velocity error (m/s) above this is a miss."""
+TIME_MISS = 0.25
+"""Collision time error (s) above this is a miss."""
+_FAR = 1.0e6
+"""Where absent vehicles are parked for the contact test (m): they never touch anything."""
+_STILL = 1.0e-3
+"""A predicted step shorter than this (m) keeps the previous heading."""
+
+
+@dataclass(frozen=True)
+class ModeOutcomes:
+    """What each predicted mode leads to.
+
+    Attributes:
+        risk: r_m `(E, K)`, max over steps of R_0 / 999.
+        contact: `(E, K)` the mode touches another vehicle's footprint.
+        contact_time: `(E, K)` s after onset of the first contact (`HORIZON` if none).
+        contact_speed: `(E, K)` relative speed (m/s) at the first contact (0 if none).
+    """
+
+    risk: FloatArray
+    contact: BoolArray
+    contact_time: FloatArray
+    contact_speed: FloatArray
+
+
+def path_states(
+    trajectories: ArrayLike, times: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Heading, speed and yaw rate along predicted paths that start at the origin, heading +x.
+
+    Args:
+        trajectories: `(..., Tf, 2)` positions (m) at `times`, agent frame.
+        times: `(Tf,)` seconds after t0 (> 0, increasing).
+
+    Returns:
+        heading (rad), speed (m/s) and yaw rate (rad/s), each `(..., Tf)`: from the step into
+        each position (the first from the origin at t = 0); a step shorter than 1 mm keeps
+        the previous heading.
+    """
+    xy = np.asarray(trajectories, dtype=np.float64)
+    t = np.concatenate([[0.0], np.asarray(times, dtype=np.float64)])
+    start = np.zeros((*xy.shape[:-2], 1, 2))
+    step = np.diff(np.concatenate([start, xy], axis=-2), axis=-2)
+    dt = np.diff(t)
+    length = np.hypot(step[..., 0], step[..., 1])
+    moving = length > _STILL
+    raw = np.arctan2(step[..., 1], step[..., 0])
+    # Carry the last moving step's heading forward (0, the t0 heading, before any).
+    index = np.where(moving, np.arange(xy.shape[-2]), -1)
+    index = np.maximum.accumulate(index, axis=-1)
+    heading = np.where(index >= 0, np.take_along_axis(raw, np.maximum(index, 0), axis=-1), 0.0)
+    previous = np.concatenate([np.zeros((*heading.shape[:-1], 1)), heading[..., :-1]], axis=-1)
+    turn = (heading - previous + np.pi) % (2.0 * np.pi) - np.pi
+    return heading, length / dt, turn / dt
+
+
+def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -> ModeOutcomes:
+    """Risk and first contact of every mode against the other vehicles' true futures.
+
+    Args:
+        trajectories: `(E, K, Tf, 2)` predicted positions (m), agent frame.
+        samples: the E samples (their `others_future`, `target_size`, `target_mass`).
+        task: supplies the future times.
+    """
+    xy = np.asarray(trajectories, dtype=np.float64)
+    e, k, tf = xy.shape[:3]
+    if len(samples) != e:
+        raise ValueError(f"{e} predictions for {len(samples)} samples")
+    heading, speed, yaw_rate = path_states(xy, task.future_times)
+    size = samples.target_size[:, None, None, :]
+    target = risk.VehicleStates(
+        x=xy[..., 0],
+        y=xy[..., 1],
+        heading=heading,
+        speed=speed,
+        yaw_rate=yaw_rate,
+        length=size[..., 0],
+        width=size[..., 1],
+        mass=samples.target_mass[:, None, None],
+    )
+    o = samples.others_future.astype(np.float64)
+    valid = samples.others_valid
+    f = OTHERS_LAYOUT.index
+
+    def field(name: str, absent: float) -> FloatArray:
+        value: FloatArray = np.where(valid, o[..., f(name)], absent)[:, None]  # (E, 1, V, Tf)
+        return value
+
+    others = risk.VehicleStates(
+        x=field("x", _FAR),
+        y=field("y", _FAR),
+        heading=field("heading", 0.0),
+        speed=np.maximum(field("speed", 0.0), 0.0),
+        yaw_rate=field("yaw_rate", 0.0),
+        length=field("length", 4.5),
+        width=field("width", 1.8),
+        mass=field("mass", 1500.0),
+    )
+    pair = risk.pairwise_risk(target, others, valid=valid[:, None])
+    r = pair.R_0.max(axis=-1) / risk.DEFAULT_RISK_PARAMS.risk_cap  # (E, K)
+
+    boxes_t = target.boxes()[:, :, None]  # (E, K, 1, Tf, 5)
+    boxes_o = others.boxes()  # (E, 1, V, Tf, 5)
+    contact = risk.first_contact(
+        boxes_t, boxes_o, target.velocity()[:, :, None], others.velocity()
+    )  # (E, K, V)
+    frame = np.where(contact.frame >= 0, contact.frame, tf)
+    first = frame.min(axis=-1) if frame.shape[-1] else np.full((e, k), tf)
+    touches = first < tf
+    partner = frame.argmin(axis=-1) if frame.shape[-1] else np.zeros((e, k), np.int64)
+    speed_at = (
+        np.take_along_axis(contact.relative_speed, partner[..., None], axis=-1)[..., 0]
+        if frame.shape[-1]
+        else np.zeros((e, k))
+    )
+    times = np.asarray(task.future_times)
+    return ModeOutcomes(
+        risk=r,
+        contact=touches,
+        contact_time=np.where(touches, times[np.minimum(first, tf - 1)], HORIZON),
+        contact_speed=np.where(touches, speed_at, 0.0),
+    )
+
+
+def roc_auc(scores: ArrayLike, positive: ArrayLike) -> float:
+    """Area under the ROC curve of `scores` `(N,)` as a detector of `positive` `(N,)` bool.
+
+    The Mann-Whitney statistic, ties counted half; NaN without both classes.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    pos = np.asarray(positive, dtype=np.bool_)
+    n_pos, n_neg = int(pos.sum()), int((~pos).sum())
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    order = np.argsort(s, kind="stable")
+    ranks = np.empty(len(s))
+    sorted_s = s[order]
+    # Average ranks over ties.
+    _, first, counts = np.unique(sorted_s, return_index=True, return_counts=True)
+    avg = first + (counts - 1) / 2.0 + 1.0
+    ranks[order] = np.repeat(avg, counts)
+    return float((ranks[pos].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+def _pick(errors: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Per sample `(N, K)` the top-1 error (mode 0) and the smallest error over the modes."""
+    return errors[:, 0], errors.min(axis=1)
+
+
+def _mean(x: AnyArray) -> float:
+    return float(np.mean(x)) if len(x) else float("nan")
+
+
+def safety_metrics(
+    trajectories: ArrayLike,
+    probabilities: ArrayLike,
+    samples: Samples,
+    task: TaskConfig,
+    risk_query: ArrayLike | None = None,
+    risk_levels: tuple[float, ...] = (),
+    mode_risk: ArrayLike | None = None,
+    k: int = 6,
+) -> dict[str, float]:
+    """The tailored metrics over the samples (see the module docstring).
+
+    Args:
+        trajectories: `(E, K, Tf, 2)` predicted modes, agent frame.
+        probabilities: `(E, K)`.
+        samples: the ground truth.
+        task: the time grid.
+        risk_query: `(E, K)` the risk intention that produced each mode (ERQ models), for the
+            per-level crash rate and risk (Table VIII); None to skip.
+        risk_levels: the raw levels `risk_query` indexes.
+        mode_risk: `(E, K, Tf, 3)` the APR head's predicted risk channels per mode, for the
+            head's own error against r_gt; None to skip.
+        k: modes (6 in the paper).
+
+    Returns:
+        `MSE_risk_k1`, `MSE_risk_k6`, `MR_risk_k6` (non-collision samples); `MSE_velo_k1`,
+        `MSE_velo_k6`, `MR_velo_k6`, `MSE_time_k1`, `MSE_time_k6`, `MR_time_k6`,
+        `MR_coll_k1`, `MR_coll_k6` (collision samples); `P_coll_collision`,
+        `P_coll_non_collision`, `AUC_P_coll` (all samples); with `risk_query`
+        `crash_rate_q{level}`, `mean_R0_q{level}` per level; with `mode_risk` `APR_MSE_risk`
+        (non-collision, most probable mode) and `APR_MAE_risk` (all samples); the sample
+        counts `n_collision`, `n_non_collision`. NaN where a population is empty.
+    """
+    pred = np.asarray(trajectories, dtype=np.float64)
+    prob = np.asarray(probabilities, dtype=np.float64)
+    order = np.argsort(-prob, axis=1, kind="stable")[:, :k]
+    top, p = top_k(pred, prob, k)
+    out = mode_outcomes(top, samples, task)
+    r_channel = RISK_CHANNELS.index("risk")
+    future_r = samples.future_risk[..., r_channel] * samples.future_valid[:, 0]
+    r_gt = future_r.max(axis=1).astype(np.float64)
+    collided = samples.group != COLLISION_GROUPS.index("non_collision")
+    safe = ~collided
+
+    risk_err = np.abs(out.risk - r_gt[:, None])[safe]
+    velo_err = np.abs(out.contact_speed - samples.collision_rel_speed[:, None])[collided]
+    time_err = np.abs(out.contact_time - samples.collision_time[:, None])[collided]
+    r1, r6 = _pick(risk_err)
+    v1, v6 = _pick(velo_err)
+    t1, t6 = _pick(time_err)
+    p_coll = (p * out.contact).sum(axis=1)
+    metrics: dict[str, float] = {
+        "MSE_risk_k1": _mean((100.0 * r1) ** 2),
+        "MSE_risk_k6": _mean((100.0 * r6) ** 2),
+        "MR_risk_k6": _mean(r6 > RISK_MISS),
+        "MSE_velo_k1": _mean(v1**2),
+        "MSE_velo_k6": _mean(v6**2),
+        "MR_velo_k6": _mean(v6 > VELOCITY_MISS),
+        "MSE_time_k1": _mean(t1**2),
+        "MSE_time_k6": _mean(t6**2),
+        "MR_time_k6": _mean(t6 > TIME_MISS),
+        "MR_coll_k1": _mean(~out.contact[collided, 0]),
+        "MR_coll_k6": _mean(~out.contact[collided].any(axis=1)),
+        "P_coll_collision": _mean(p_coll[collided]),
+        "P_coll_non_collision": _mean(p_coll[safe]),
+        "AUC_P_coll": roc_auc(p_coll, collided),
+        "n_collision": float(collided.sum()),
+        "n_non_collision": float(safe.sum()),
+    }
+    if risk_query is not None:
+        query: IntArray = np.take_along_axis(np.asarray(risk_query), order, axis=1)
+        for j, level in enumerate(risk_levels):
+            mine = query == j
+            metrics[f"crash_rate_q{level:g}"] = _mean(out.contact[mine])
+            metrics[f"mean_R0_q{level:g}"] = _mean(
+                out.risk[mine] * risk.DEFAULT_RISK_PARAMS.risk_cap
+            )
+    if mode_risk is not None:
+        head = np.take_along_axis(
+            np.asarray(mode_risk, dtype=np.float64), order[..., None, None], axis=1
+        )
+        r_head = head[:, 0, :, r_channel].max(axis=-1)
+        metrics["APR_MSE_risk"] = _mean((100.0 * (r_head - r_gt))[safe] ** 2)
+        metrics["APR_MAE_risk"] = _mean(np.abs(r_head - r_gt))
+    return metrics

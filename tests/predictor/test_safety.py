@@ -1,0 +1,128 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from predictor.config import TaskConfig
+from predictor.inference import evaluate_safety, predict_samples
+from predictor.model import RiskAwarePredictor
+from predictor.safety import mode_outcomes, path_states, roc_auc, safety_metrics
+from predictor.samples import Samples
+from tests.predictor.conftest import Vehicle, intentions, small, synthetic_scene
+
+TASK = TaskConfig()
+T = TASK.future_times
+
+
+def test_path_states() -> None:
+    straight = np.stack([20.0 * T, np.zeros_like(T)], axis=-1)
+    heading, speed, yaw = path_states(straight, T)
+    np.testing.assert_allclose(heading, 0.0, atol=1e-12)
+    np.testing.assert_allclose(speed, 20.0)
+    np.testing.assert_allclose(yaw, 0.0, atol=1e-9)
+    still = np.zeros((len(T), 2))
+    heading, speed, _ = path_states(still, T)
+    assert (heading == 0.0).all() and (speed == 0.0).all()
+    left = np.stack([np.zeros_like(T), 10.0 * T], axis=-1)  # straight up the y axis
+    heading, _, yaw = path_states(left, T)
+    np.testing.assert_allclose(heading, np.pi / 2)
+    assert yaw[0] == pytest.approx((np.pi / 2) / 0.05) and (yaw[1:] == 0.0).all()
+
+
+def test_roc_auc() -> None:
+    assert roc_auc([0.1, 0.4, 0.35, 0.8], [False, False, True, True]) == 0.75
+    assert roc_auc([0.5, 0.5], [False, True]) == 0.5
+    assert np.isnan(roc_auc([0.1, 0.2], [True, True]))
+
+
+def rear_end() -> Samples:
+    """A stopped car 50 m ahead of a target at 20 m/s that does not brake: contact when the
+    gap of 45.5 m is closed, at t = 2.275 s, 20 m/s relative speed."""
+    return synthetic_scene(
+        [Vehicle("a", "target", 0.0, 20.0), Vehicle("b", "background", 50.0, 0.0)],
+        collision_time=2.275,
+        collision_rel_speed=20.0,
+    )
+
+
+def modes_cv_and_still() -> np.ndarray:
+    cv = np.stack([20.0 * T, np.zeros_like(T)], axis=-1)
+    return np.stack([cv, np.zeros_like(cv)])[None]  # (1, 2, Tf, 2)
+
+
+def test_mode_outcomes_of_a_rear_end() -> None:
+    out = mode_outcomes(modes_cv_and_still(), rear_end(), TASK)
+    assert out.contact.tolist() == [[True, False]]
+    # First future step with x >= 45.5 m: t = 2.35 s (steps at 0.05 + 0.1 k).
+    assert out.contact_time[0, 0] == pytest.approx(2.35)
+    assert out.contact_time[0, 1] == 5.0
+    assert out.contact_speed[0, 0] == pytest.approx(20.0, abs=1e-6)
+    assert out.contact_speed[0, 1] == 0.0
+    assert out.risk[0, 0] == 1.0  # overlap: R_0 = 999
+    # Standing 50 m behind a standing car: beyond the DRF's reach (3.5 s x 5 m/s).
+    assert out.risk[0, 1] == 0.0
+
+
+def test_safety_metrics_of_a_rear_end() -> None:
+    scene = rear_end()
+    probs = np.array([[0.7, 0.3]])
+    m = safety_metrics(modes_cv_and_still(), probs, scene, TASK)
+    assert (m["n_collision"], m["n_non_collision"]) == (1.0, 0.0)
+    assert m["MR_coll_k1"] == 0.0 and m["MR_coll_k6"] == 0.0
+    assert m["MSE_time_k1"] == pytest.approx(0.075**2)
+    assert m["MSE_velo_k1"] == pytest.approx(0.0, abs=1e-9)
+    assert m["P_coll_collision"] == pytest.approx(0.7)
+    assert np.isnan(m["MSE_risk_k1"]) and np.isnan(m["AUC_P_coll"])
+    # The most probable mode standing still: a collision missed at k = 1, not at k = 6.
+    flipped = safety_metrics(modes_cv_and_still(), probs[:, ::-1], scene, TASK)
+    assert flipped["MR_coll_k1"] == 1.0 and flipped["MR_coll_k6"] == 0.0
+    assert flipped["MSE_time_k1"] == pytest.approx((5.0 - 2.275) ** 2)
+    assert flipped["MSE_velo_k1"] == pytest.approx(400.0)
+    assert flipped["MSE_velo_k6"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_per_risk_query_and_head_error() -> None:
+    scene = rear_end()
+    mode_risk = np.zeros((1, 2, len(T), 3))
+    mode_risk[0, 0, :, 2] = 0.4
+    m = safety_metrics(
+        modes_cv_and_still(),
+        np.array([[0.7, 0.3]]),
+        scene,
+        TASK,
+        risk_query=np.array([[1, 0]]),
+        risk_levels=(300.0, 999.0),
+        mode_risk=mode_risk,
+    )
+    assert m["crash_rate_q999"] == 1.0 and m["crash_rate_q300"] == 0.0
+    assert m["mean_R0_q999"] == 999.0 and m["mean_R0_q300"] == 0.0
+    # r_gt of this scene is 1 (its true future overlaps the car); the head said 0.4.
+    assert m["APR_MAE_risk"] == pytest.approx(0.6, abs=1e-6)
+
+
+def test_the_ground_truth_future_finds_the_recorded_collisions(samples: Samples) -> None:
+    truth = samples.future[:, 0, :, :2][:, None]
+    out = mode_outcomes(truth, samples, TASK)
+    collided = samples.group > 0
+    assert (out.contact[:, 0] == collided).all()
+    np.testing.assert_allclose(
+        out.contact_time[collided, 0], samples.collision_time[collided], atol=0.06
+    )
+    np.testing.assert_allclose(
+        out.contact_speed[collided, 0], samples.collision_rel_speed[collided], atol=1.0
+    )
+    m = safety_metrics(truth, np.ones((len(samples), 1)), samples, TASK)
+    assert m["MR_coll_k1"] == 0.0 and m["AUC_P_coll"] == 1.0
+    assert m["MR_risk_k6"] == 0.0
+
+
+def test_evaluate_safety_of_a_model(samples: Samples) -> None:
+    torch.manual_seed(0)
+    config = small()
+    model = RiskAwarePredictor(config, intentions(samples))
+    pred = predict_samples(model, samples, batch_size=4)
+    m = evaluate_safety(pred, samples, config.task, config.risk_levels)
+    for key in ("MSE_risk_k6", "MR_coll_k6", "AUC_P_coll", "crash_rate_q600", "APR_MSE_risk"):
+        assert np.isfinite(m[key]), key
+    assert m["n_collision"] + m["n_non_collision"] == len(samples)
