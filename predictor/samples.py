@@ -37,6 +37,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -816,7 +817,8 @@ def load_shard(shard: Shard, task: TaskConfig, cache_dir: Path | None) -> Sample
     """The samples of one run folder, from the cache when its key matches.
 
     The cache key hashes the table files' bytes, the task config, the risk constants and
-    `SAMPLES_FORMAT`; a changed input converts afresh. `cache_dir` None: no cache.
+    `SAMPLES_FORMAT`; a changed input converts afresh. `cache_dir` None: no cache; a cache
+    that cannot be written warns and is skipped.
     """
     key = _shard_key(shard, task)
     path = None if cache_dir is None else cache_dir / _cache_name(shard, key)
@@ -830,10 +832,14 @@ def load_shard(shard: Shard, task: TaskConfig, cache_dir: Path | None) -> Sample
         task,
     )
     if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, allow_pickle=False, **samples.arrays())
-        os.replace(tmp, path)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
+            np.savez(tmp, allow_pickle=False, **samples.arrays())
+            os.replace(tmp, path)
+        except OSError as err:
+            # A read-only dataset still loads; it converts again next time.
+            warnings.warn(f"{path}: samples not cached ({err})", stacklevel=2)
     return samples
 
 

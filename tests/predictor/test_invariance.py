@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 import torch
@@ -70,3 +71,22 @@ def test_world_predictions_move_with_the_scene(samples: Samples, moved: Samples)
     torch.testing.assert_close(after.probabilities, before.probabilities, atol=1e-3, rtol=0)
     assert before.risk is not None and after.risk is not None
     torch.testing.assert_close(after.risk, before.risk, atol=1e-3, rtol=0)
+
+
+def test_the_model_never_sees_the_future(run_dir: Path, samples: Samples) -> None:
+    """Live use: only the history is recorded yet. The samples convert, and every model
+    input, hence every prediction, is the same as with the future in the tables."""
+    events = pq.read_table(run_dir / "events.parquet")
+    tracks = pq.read_table(run_dir / "tracks.parquet")
+    lanes = pq.read_table(run_dir / "lanes.parquet")
+    past = tracks.filter(pc.less_equal(tracks["frame"], TaskConfig().onset_frame))
+    live = samples_from_tables(events, past, lanes, TaskConfig())
+    for name in ("agents", "agents_valid", "risk", "map", "map_valid", "origin"):
+        np.testing.assert_array_equal(live.arrays()[name], samples.arrays()[name], name)
+    assert not live.future_valid.any() and not live.others_valid.any()
+    torch.manual_seed(5)
+    model = RiskAwarePredictor(small(), intentions(samples)).eval()
+    index = np.arange(len(samples))
+    a, b = model.predict(samples.batch(index)), model.predict(live.batch(index))
+    torch.testing.assert_close(a.trajectories, b.trajectories)
+    torch.testing.assert_close(a.probabilities, b.probabilities)

@@ -221,3 +221,11 @@ def test_bad_folders_and_manifests(run_dir: Path, tmp_path: Path) -> None:
     (bad / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match=r"lacks events\.parquet"):
         load_samples(bad)
+
+
+def test_an_unwritable_cache_warns_and_still_loads(run_dir: Path, tmp_path: Path) -> None:
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("a file where the cache folder would go")
+    with pytest.warns(UserWarning, match="samples not cached"):
+        part = load_samples(run_dir, "train", cache_dir=blocker / "cache")
+    assert len(part) > 0
