@@ -60,8 +60,9 @@ from cosim.schema import EVENTS, TRACKS, AtomicParquetWriter, write_table
 from cosim.simulation import Frame, Simulation
 
 STEP = 0.05
-MIN_ROUTE_LEFT = 400.0
-"""Metres of route a target and its hazard vehicle need left to stay on the road for an event."""
+ROUTE_LEFT_MARGIN = (60.0, 8.0)
+"""A target and its hazard vehicle need (60 m + 8 s x speed) of route left to stay on the road
+through an event (onset, 5 s window, braking)."""
 KEEP_LANE_RESPECTING_GAPS = 0b10_0000_0000  # lane-change mode: no own changes; TraCI ones safe
 MANEUVER_NAMES = (
     "braking_only",
@@ -433,13 +434,13 @@ class HazardRunner:
         self._keep_right_for_merge(slot, lane)
         # Both must stay on the road through the window: a vehicle driven past the end of its
         # route would leave SUMO's network.
-        if route_left(self.api, target) < MIN_ROUTE_LEFT:
+        if not self._enough_road(target):
             return
         candidates = [
             c for c in find_candidates(self.api, target, self.merge_from, self.p)
             if c.conflict_type == slot.wanted and c.vehicle_id in index
             and c.vehicle_id not in self.busy and c.vehicle_id not in targets
-            and route_left(self.api, c.vehicle_id) >= MIN_ROUTE_LEFT
+            and self._enough_road(c.vehicle_id)
         ]  # fmt: skip
         if not candidates:
             return
@@ -451,6 +452,11 @@ class HazardRunner:
         score = pr.R[:, 0] + 1e-6 * pr.p[:, 0]
         best = candidates[int(np.argmax(score))]
         self._start_event(slot_i, slot, best, frame, index)
+
+    def _enough_road(self, vid: str) -> bool:
+        base, seconds = ROUTE_LEFT_MARGIN
+        need = base + seconds * float(self.api.vehicle.getSpeed(vid))
+        return route_left(self.api, vid) >= need
 
     def _start_event(
         self, slot_i: int, slot: TargetSlot, cand: Candidate, frame: Frame, index: dict[str, int]
