@@ -7,6 +7,7 @@ commands (hazard vehicles, evasive drivers) for SUMO's next step.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections import deque
@@ -57,9 +58,11 @@ from cosim.recording import TrajectoryRecorder
 from cosim.roads import Lane, RoadMap
 from cosim.run import RunConfig, write_run_json
 from cosim.schema import EVENTS, TRACKS, AtomicParquetWriter, write_table
-from cosim.simulation import Frame, Simulation
+from cosim.simulation import TRACI_ERRORS, Frame, Simulation
 
 STEP = 0.05
+WRECK_CLEARANCE = 3.0
+"""Seconds a crashed background vehicle stays before it is removed."""
 ROUTE_LEFT_MARGIN = (60.0, 8.0)
 """A target and its hazard vehicle need (60 m + 8 s x speed) of route left to stay on the road
 through an event (onset, 5 s window, braking)."""
@@ -118,6 +121,7 @@ class HazardSummary:
     events_per_hour: float = 0.0
     teleports: int = 0
     lost_vehicles: int = 0
+    wrecks_removed: int = 0
     stopped_reason: str = ""
     interrupted: bool = False
 
@@ -213,6 +217,7 @@ class HazardRunner:
         self.active: list[ActiveEvent] = []
         self.busy: set[str] = set()  # vehicles in an active event (target, hazard, crashed)
         self.to_remove: set[str] = set()
+        self.wrecks: dict[str, float] = {}  # background vehicle -> when to remove it
         self.next_event_id = config.first_event_id
         self.summary = HazardSummary(merges_possible=bool(self.merge_from))
         self.event_rows: list[dict[str, Any]] = []
@@ -281,6 +286,7 @@ class HazardRunner:
 
     def _step(self, frame: Frame, tracks: AtomicParquetWriter) -> None:
         index = {vid: i for i, vid in enumerate(frame.vehicle_id)}
+        self._clear_wrecks(frame)
         self._maintain_targets(frame, index)
         for ev in list(self.active):
             self._update_event(ev, frame, index, tracks)
@@ -668,6 +674,7 @@ class HazardRunner:
         into) is left to that event; crashed vehicles are removed once no event uses them.
         """
         self.active.remove(ev)
+        self._remove_overlaps(ev)
         in_use = self._in_use()
         alive = set(self.api.vehicle.getIDList())
         hazard = ev.hazard.vehicle_id
@@ -690,6 +697,46 @@ class HazardRunner:
             self._release_keep_right(slot)
             slot.vehicle_id = None
             slot.seen_since = None
+
+    def _clear_wrecks(self, frame: Frame) -> None:
+        """Remove crashed background vehicles before they block a lane.
+
+        Vehicles SUMO reports in a collision brake to a stop and are removed `WRECK_CLEARANCE`
+        s later, unless an event still uses them. SUMO's `warn` action leaves colliding
+        vehicles overlapping, and with teleports off an overlapping pair in a queue blocks
+        its lane for ever.
+        """
+        in_use = self._in_use()
+        for c in self.sim.collisions:
+            for vid in (c.collider, c.victim):
+                if vid not in in_use and vid not in self.wrecks:
+                    self.wrecks[vid] = frame.time + WRECK_CLEARANCE
+                    with contextlib.suppress(*TRACI_ERRORS):
+                        brake_to_stop(self.api, vid)
+        due = sorted(v for v, t in self.wrecks.items() if t <= frame.time and v not in in_use)
+        if due:
+            alive = set(frame.vehicle_id)
+            for vid in due:
+                del self.wrecks[vid]
+                if vid in alive:
+                    self.sim.remove_vehicle(vid)
+                    self.summary.wrecks_removed += 1
+
+    def _remove_overlaps(self, ev: ActiveEvent) -> None:
+        """At the end of an event, footprints still overlapping near it are wrecks too."""
+        frame = self.buffer[-1]
+        if ev.target_id not in frame.vehicle_id:
+            return
+        i = frame.vehicle_id.index(ev.target_id)
+        near = np.flatnonzero(np.hypot(frame.x - frame.x[i], frame.y - frame.y[i]) < 80.0)
+        if near.size < 2:
+            return
+        boxes = _box(frame, near)
+        hit = risk.boxes_overlap(boxes[:, None, :], boxes[None, :, :])
+        np.fill_diagonal(hit, False)
+        for k in np.flatnonzero(hit.any(axis=1)).tolist():
+            vid = frame.vehicle_id[int(near[k])]
+            self.wrecks.setdefault(vid, frame.time)
 
     def _in_use(self) -> set[str]:
         """Vehicles the active events drive or hold."""
