@@ -23,7 +23,14 @@ from torch import nn
 from predictor.config import ModelConfig
 from predictor.encoder import SceneEncoding
 from predictor.features import RISK_CHANNELS, TRAJECTORY_LAYOUT
-from predictor.layers import Attention, FeedForward, mlp, sine_embedding, trajectory_anchor
+from predictor.layers import (
+    Attention,
+    FeedForward,
+    TrajectoryOutput,
+    mlp,
+    sine_embedding,
+    trajectory_anchor,
+)
 
 RISK_EMBEDDING_UNIT = 100.0
 """Risk intentions are embedded in units of 100 (raw scale), so that the sinusoids resolve
@@ -120,6 +127,7 @@ class DecoderLayer(nn.Module):
             self.risk_cross = _CrossBlock(d, h, config.ff_factor, p)
             self.combine = mlp([2 * d, d, d])
         self.traj_head = mlp([d, d, tf * len(TRAJECTORY_LAYOUT)])
+        self.traj_output = TrajectoryOutput()
         self.score_head = mlp([d, d, 1])
         self.risk_head = mlp([d, d, tf * len(RISK_CHANNELS)]) if config.apr else None
 
@@ -166,7 +174,8 @@ class DecoderLayer(nn.Module):
         b, n_end, n_risk, _ = combined.shape
         flat = combined.reshape(b, n_end * n_risk, -1)
         raw = self.traj_head(flat).view(b, n_end, n_risk, self.tf, -1)
-        trajectories = (raw + anchor[None, :, None]).view(b, n_end * n_risk, self.tf, -1)
+        trajectories = self.traj_output(raw, anchor[None, :, None])
+        trajectories = trajectories.view(b, n_end * n_risk, self.tf, -1)
         logits = self.score_head(flat)[..., 0]
         risk = None
         if self.risk_head is not None:

@@ -19,6 +19,7 @@ from predictor.features import AGENT_LAYOUT, MAP_LAYOUT, RISK_LAYOUT, TRAJECTORY
 from predictor.layers import (
     EncoderLayer,
     PolylineEncoder,
+    TrajectoryOutput,
     mlp,
     sine_embedding,
     trajectory_anchor,
@@ -95,6 +96,7 @@ class SceneEncoder(nn.Module):
         )
         tf = config.task.future_steps
         self.dense_head = mlp([d, d, tf * len(TRAJECTORY_LAYOUT)])
+        self.dense_output = TrajectoryOutput()
         self.dense_future_encoder = mlp([tf * 4, d, d])
         self.dense_fusion = mlp([2 * d, d, d])
         # Inputs enter at about unit scale (`FieldLayout.scales`); the trailing 1 is the
@@ -156,8 +158,8 @@ class SceneEncoder(nn.Module):
         e_r = x[:, n + m :] if self.risk_encoder is not None else None
 
         b, tf = e_a.shape[0], self.config.task.future_steps
-        dense = self.dense_head(e_a).view(b, n, tf, len(TRAJECTORY_LAYOUT))
-        dense = dense + self.constant_velocity_anchor(batch.agents, a_valid_steps)
+        raw = self.dense_head(e_a).view(b, n, tf, len(TRAJECTORY_LAYOUT))
+        dense = self.dense_output(raw, self.constant_velocity_anchor(batch.agents, a_valid_steps))
         # Dense future fusion (MTR): the predicted future positions and velocities of every
         # agent, encoded, refine its token for the decoder.
         future_states = dense[..., _FUSED].flatten(2)

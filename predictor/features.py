@@ -7,6 +7,7 @@ in the package indexes a feature axis by a bare number.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -225,3 +226,23 @@ TRAJECTORY_LAYOUT = FieldLayout(
 )
 """Per future step of a predicted trajectory: the Gaussian of the position (mean in m,
 log-std of m, correlation) and the velocity (m/s), agent frame."""
+
+TRAJECTORY_OUTPUT_SCALE: Mapping[str, float] = MappingProxyType(
+    {
+        "mu_x": 10.0,
+        "mu_y": 10.0,
+        "log_std_x": 1.0,
+        "log_std_y": 1.0,
+        "rho": 1.0,
+        "vx": 5.0,
+        "vy": 5.0,
+    }
+)
+"""What one unit of a trajectory head's raw output is worth, per field (m, log m, 1, m/s).
+Positions spread over tens of metres: in these units a head's outputs stay near 1, and
+Adam's bounded steps move them at a useful pace."""
+
+TRAJECTORY_PRIOR_LOG_STD = math.log(5.0)
+"""The log-std (of m) a trajectory head starts from (raw output 0): 5 m, the order of the
+anchors' errors, so that the first steps' NLL and its gradients are not dominated by
+far-off means under a 1 m standard deviation."""

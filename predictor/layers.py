@@ -13,7 +13,11 @@ import torch
 from torch import nn
 from torch.nn import functional
 
-from predictor.features import TRAJECTORY_LAYOUT
+from predictor.features import (
+    TRAJECTORY_LAYOUT,
+    TRAJECTORY_OUTPUT_SCALE,
+    TRAJECTORY_PRIOR_LOG_STD,
+)
 
 _ANCHORED = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y", "vx", "vy")
 
@@ -203,3 +207,28 @@ def trajectory_anchor(position: torch.Tensor, velocity: torch.Tensor) -> torch.T
     anchor = position.new_zeros((*position.shape[:-1], len(TRAJECTORY_LAYOUT)))
     anchor[..., _ANCHORED] = torch.cat([position, velocity], dim=-1)
     return anchor
+
+
+class TrajectoryOutput(nn.Module):
+    """Raw head outputs `(..., Tf, 7)` to trajectories: anchor + raw x scale + prior.
+
+    The scale is `TRAJECTORY_OUTPUT_SCALE`; the prior adds `TRAJECTORY_PRIOR_LOG_STD` to the
+    log-std fields. The anchor comes from `trajectory_anchor`.
+    """
+
+    scale: torch.Tensor
+    prior: torch.Tensor
+
+    def __init__(self) -> None:
+        super().__init__()
+        scale = [TRAJECTORY_OUTPUT_SCALE[f] for f in TRAJECTORY_LAYOUT.fields]
+        prior = [
+            TRAJECTORY_PRIOR_LOG_STD if f.startswith("log_std") else 0.0
+            for f in TRAJECTORY_LAYOUT.fields
+        ]
+        self.register_buffer("scale", torch.tensor(scale), persistent=False)
+        self.register_buffer("prior", torch.tensor(prior), persistent=False)
+
+    def forward(self, raw: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
+        """`raw` and `anchor` broadcast to `(..., Tf, 7)`."""
+        return anchor + raw * self.scale + self.prior

@@ -57,6 +57,13 @@ def test_overfitting_a_handful_of_samples(samples: Samples) -> None:
     model = RiskAwarePredictor(small(), intentions(samples))
     batch = samples.batch(np.arange(4))
     optimizer = torch.optim.AdamW(model.parameters(), lr=5e-3, weight_decay=0.01)
+    gt = batch.target_future[:, None]
+
+    def min_ade() -> float:
+        modes = model.predict(batch).trajectories
+        return float((modes - gt).norm(dim=-1).mean(dim=-1).min(dim=1).values.mean())
+
+    ade_before = min_ade()
     curve = []
     for _ in range(30):
         terms = model.loss(batch)
@@ -66,6 +73,7 @@ def test_overfitting_a_handful_of_samples(samples: Samples) -> None:
         optimizer.step()
         curve.append(terms.as_floats())
     first, last = curve[0], curve[-1]
-    assert last["total"] < 0.1 * first["total"]
+    assert last["total"] < 0.35 * first["total"]
     for term in ("reg", "cls", "risk", "dense"):
         assert last[term] < first[term], term
+    assert min_ade() < 0.5 * ade_before
