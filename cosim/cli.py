@@ -271,6 +271,70 @@ def dataset_command(
     )
 
 
+@app.command("train")
+def train_command(
+    data: Annotated[Path, typer.Option(help="Dataset folder (manifest.json) or a run folder.")],
+    out: Annotated[Path, typer.Option(help="Where the checkpoints go.")],
+    model: Annotated[str, typer.Option(help="risk_aware, risk_aware_4rq, mtr, lstm or gru.")] = (
+        "risk_aware"
+    ),
+    config: Annotated[str, typer.Option(help="small (CPU) or paper (GPU).")] = "small",
+    epochs: Annotated[int, typer.Option(help="Epochs in total.", min=1)] = 20,
+    seed: Annotated[int, typer.Option(help="Seed of shuffling and initialisation.")] = 0,
+    lr: Annotated[float, typer.Option(help="AdamW learning rate.", min=0.0)] = 1e-4,
+    batch_size: Annotated[int, typer.Option(help="Samples per step.", min=1)] = 32,
+    resume: Annotated[bool, typer.Option(help="Continue from OUT's last checkpoint.")] = False,
+    threads: Annotated[int, typer.Option(help="CPU threads for torch.", min=1)] = 1,
+) -> None:
+    """Train a trajectory predictor on recorded events (best and last checkpoints in --out)."""
+    import torch
+
+    from predictor.train import Progress as TrainProgress
+    from predictor.train import train
+
+    torch.set_num_threads(threads)
+    if not data.exists():
+        fail(f"{data}: no such dataset or run folder", 2)
+    columns = (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("epoch {task.fields[epoch]}"),
+        TextColumn("{task.fields[terms]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as bar:
+        task = bar.add_task(model, total=epochs, epoch="", terms="")
+
+        def progress(p: TrainProgress) -> None:
+            terms = " ".join(f"{k} {v:.3g}" for k, v in list(p.terms.items())[:4])
+            if p.val is not None:
+                k6 = p.val.get("k=6", {})
+                all_ = k6.get("all", k6) if isinstance(k6, dict) else {}
+                terms = " ".join(
+                    f"val {k} {float(v):.2f}"
+                    for k, v in all_.items()
+                    if k in ("minADE", "minFDE") and isinstance(v, int | float)
+                )
+            bar.update(
+                task,
+                completed=p.epoch + (p.step / max(p.steps, 1) if p.val is None else 1),
+                epoch=f"{p.epoch + 1}/{p.epochs}",
+                terms=terms,
+            )
+
+        try:
+            result = train(
+                data, model, config, out, epochs, seed, lr=lr, batch_size=batch_size,
+                resume=resume, on_progress=progress,
+            )  # fmt: skip
+        except (ValueError, FileNotFoundError) as err:
+            fail(str(err))
+    console.print(
+        f"best epoch {result.best_epoch + 1}: val {result.best_metric:.2f} -> {result.best}",
+        highlight=False,
+    )
+
+
 def main() -> None:
     """Entry point for `python -m cosim`."""
     app(prog_name="cosim")

@@ -113,3 +113,23 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
     table = pq.read_table(out / "trajectories.parquet")  # a complete, valid file
     assert table.num_rows == doc["summary"]["rows"] > 0
     assert not list(out.glob(".*.tmp"))
+
+
+@pytest.mark.slow
+def test_train_command_writes_checkpoints(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    proc = run_cli(
+        "run", "--net", "urban_intersection", "--hazards", "6", "--seed", "5", "--out", str(run_dir)
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "model"
+    proc = run_cli(
+        "train", "--data", str(run_dir), "--out", str(out), "--model", "gru", "--epochs", "1",
+        "--batch-size", "4",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "best epoch 1" in proc.stdout
+    for name in ("best.json", "best.safetensors", "last.json", "last.optimizer.safetensors"):
+        assert (out / name).is_file(), name
+    proc = run_cli("train", "--data", str(tmp_path / "nothing"), "--out", str(out))
+    assert proc.returncode == 2 and "no such dataset" in proc.stderr
