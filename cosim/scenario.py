@@ -61,6 +61,8 @@ from cosim.schema import EVENTS, TRACKS, AtomicParquetWriter, write_table
 from cosim.simulation import TRACI_ERRORS, Frame, Simulation
 
 STEP = 0.05
+MIN_TARGET_SPEED = 5.0
+"""A target slower than this (m/s) gets no hazard."""
 WRECK_CLEARANCE = 3.0
 """Seconds a crashed background vehicle stays before it is removed."""
 ROUTE_LEFT_MARGIN = (60.0, 8.0)
@@ -438,6 +440,9 @@ class HazardRunner:
         if lane is None or lane.internal:
             return
         self._keep_right_for_merge(slot, lane)
+        # A target standing in a queue or at a red light cannot be surprised by a hazard.
+        if frame.speed[index[target]] < MIN_TARGET_SPEED:
+            return
         # Both must stay on the road through the window: a vehicle driven past the end of its
         # route would leave SUMO's network.
         if not self._enough_road(target):

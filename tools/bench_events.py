@@ -61,7 +61,12 @@ def main() -> None:
         f"({PAPER_EVENTS / PAPER_HOURS:.0f} per hour). Target: 10,000 events per core-hour."
     )
     if not args.no_doc:
-        write_section("events", "Hazard events per core-hour", "python -m tools.bench_events", body)
+        write_section(
+            "events",
+            "Hazard events per core-hour",
+            " ".join(["python -m tools.bench_events", *sys.argv[1:]]),
+            body,
+        )
     print(body)
 
 

@@ -77,7 +77,10 @@ def main() -> None:
     print(body)
     if not args.no_doc:
         write_section(
-            "loop", "Stepping loop with recording vs bare SUMO", "python -m tools.bench_loop", body
+            "loop",
+            "Stepping loop with recording vs bare SUMO",
+            " ".join(["python -m tools.bench_loop", *sys.argv[1:]]),
+            body,
         )
 
 

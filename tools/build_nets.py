@@ -150,7 +150,6 @@ class TrafficStats:
     running_min: int
     running_mean: float
     running_max: int
-    running_end: int
     main_min: float
     main_mean: float
     main_max: float
@@ -160,7 +159,6 @@ class TrafficStats:
     """Mean on the main edges over the last third: close to `main_first` when density is stable."""
     backlog_max: int
     """Most vehicles waiting at once to be inserted (SUMO's `waiting`)."""
-    backlog_end: int
     max_waiting_s: float
     """Longest time any vehicle, arrived or still driving, spent standing (speed < 0.1 m/s)."""
     wall_s: float
@@ -219,10 +217,11 @@ def run_traffic(
             raise RuntimeError(f"sumo failed on {name}:\n{proc.stdout}{proc.stderr}")
 
         stat = ET.parse(tmp / "statistic.xml").getroot()
-        vehicles = stat.find("vehicles")
-        teleports = stat.find("teleports")
-        safety = stat.find("safety")
-        assert vehicles is not None and teleports is not None and safety is not None
+        vehicles, teleports, safety = (
+            stat.find(tag) for tag in ("vehicles", "teleports", "safety")
+        )
+        if vehicles is None or teleports is None or safety is None:
+            raise RuntimeError(f"sumo wrote no vehicle, teleport or safety statistics for {name}")
         steps = list(ET.parse(tmp / "summary.xml").getroot().iter("step"))
         warm = WARMUP if duration >= 2 * WARMUP else 0.0
         after = [s for s in steps if float(s.get("time", 0)) >= warm] or steps
@@ -243,14 +242,12 @@ def run_traffic(
             running_min=min(running),
             running_mean=statistics.fmean(running),
             running_max=max(running),
-            running_end=running[-1],
             main_min=min(main),
             main_mean=statistics.fmean(main),
             main_max=max(main),
             main_first=statistics.fmean(main[: max(1, len(main) // 3)]),
             main_last=statistics.fmean(main[-max(1, len(main) // 3) :]),
             backlog_max=max(backlog),
-            backlog_end=backlog[-1],
             max_waiting_s=max(waits, default=0.0),
             wall_s=wall,
         )
