@@ -39,6 +39,10 @@ Point = tuple[float, float]
 # Vehicle types: one definition, mixed per net by probability.
 # --------------------------------------------------------------------------------------------
 
+# minGapLat (the lateral gap the sublane model keeps) is set so that no two vehicles fit side by
+# side in one lane: a car next to a motorcycle needs 1.8 + 0.9 + 1.0 > 3.5 m, two motorcycles
+# 0.9 + 0.9 + 1.8 > 3.5 m. With SUMO's default of 0.6 m motorcycles shared 3.5 m lanes, and in
+# a trial run two riding side by side in a lane collided as they left a junction.
 VTYPES: dict[str, dict[str, str]] = {
     # A compact/mid-size passenger car.
     "car": {
@@ -47,6 +51,7 @@ VTYPES: dict[str, dict[str, str]] = {
         "width": "1.8",
         "height": "1.5",
         "minGap": "2.5",
+        "minGapLat": "1.0",
         "maxSpeed": "50",
         "accel": "2.6",
         "decel": "4.5",
@@ -95,6 +100,7 @@ VTYPES: dict[str, dict[str, str]] = {
         "width": "0.9",
         "height": "1.4",
         "minGap": "2.0",
+        "minGapLat": "1.8",
         "maxSpeed": "50",
         "accel": "4.5",
         "decel": "7.0",
