@@ -227,6 +227,9 @@ def dataset_command(
     workers: Annotated[int, typer.Option(help="Parallel SUMO processes.", min=1)] = 2,
     seed: Annotated[int, typer.Option(help="Base seed; shard seeds derive from it.")] = 0,
     events_per_shard: Annotated[int, typer.Option(help="Events per shard (run).", min=1)] = 200,
+    targets: Annotated[
+        int, typer.Option(help="Target vehicles per run (more: faster generation).", min=1)
+    ] = 8,
     holdout_net: Annotated[
         str | None, typer.Option(help="Keep this network's events out of train/val/test.")
     ] = None,
@@ -258,7 +261,7 @@ def dataset_command(
 
         try:
             manifest = build(
-                out, names, events, workers, seed, events_per_shard, holdout_net, progress
+                out, names, events, workers, seed, events_per_shard, holdout_net, progress, targets
             )
         except RuntimeError as err:
             fail(str(err))

@@ -50,6 +50,7 @@ class Shard:
     net: str
     seed: int
     events: int
+    targets: int = 8
 
     @property
     def path(self) -> str:
@@ -62,14 +63,22 @@ class Shard:
         return self.index * EVENT_ID_STRIDE
 
 
-def plan(nets: list[str], events: int, seed: int, per_shard: int) -> list[Shard]:
-    """Shards of at most `per_shard` events, networks taken in turn, seeds derived from `seed`."""
+def plan(nets: list[str], events: int, seed: int, per_shard: int, targets: int = 8) -> list[Shard]:
+    """Shards of at most `per_shard` events, networks taken in turn, seeds derived from `seed`.
+
+    Each run drives `targets` target vehicles: more targets, more events per simulated second
+    (docs/benchmarks.md), at no cost to the events themselves, which are per target.
+    """
     shards = []
     left = events
     i = 0
     while left > 0:
         n = min(per_shard, left)
-        shards.append(Shard(index=i, net=nets[i % len(nets)], seed=seed * 10_000 + i, events=n))
+        shards.append(
+            Shard(
+                index=i, net=nets[i % len(nets)], seed=seed * 10_000 + i, events=n, targets=targets
+            )
+        )
         left -= n
         i += 1
     return shards
@@ -96,7 +105,8 @@ def shard_complete(folder: Path) -> bool:
         return False
     try:
         summary = json.loads((folder / "run.json").read_text())["summary"]
-        wanted = json.loads((folder / "run.json").read_text())["config"]["hazards"]
+        config = json.loads((folder / "run.json").read_text())["config"]
+        wanted = config["hazards"]
     except (ValueError, KeyError):
         return False
     return bool(summary["events"] == wanted)
@@ -109,7 +119,8 @@ def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
     shutil.rmtree(tmp, ignore_errors=True)
     cmd = [
         sys.executable, "-m", "cosim", "run", "--net", shard.net, "--hazards", str(shard.events),
-        "--seed", str(shard.seed), "--first-event-id", str(shard.first_event_id),
+        "--seed", str(shard.seed), "--targets", str(shard.targets),
+        "--first-event-id", str(shard.first_event_id),
         "--backend", backend, "--out", str(tmp),
     ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -133,12 +144,13 @@ def build(
     per_shard: int = 200,
     holdout_net: str | None = None,
     progress: ProgressFn | None = None,
+    targets: int = 8,
 ) -> dict[str, object]:
     """Make (or finish) the dataset in `out` and return its manifest."""
     if holdout_net is not None and holdout_net not in nets:
         raise ValueError(f"--holdout-net {holdout_net} is not among --nets {','.join(nets)}")
     out.mkdir(parents=True, exist_ok=True)
-    shards = plan(nets, events, seed, per_shard)
+    shards = plan(nets, events, seed, per_shard, targets)
     todo = [s for s in shards if not shard_complete(out / s.path)]
     done_events = sum(s.events for s in shards if s not in todo)
     t0 = time.perf_counter()
