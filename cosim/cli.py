@@ -288,6 +288,13 @@ def train_command(
     batch_size: Annotated[int, typer.Option(help="Samples per step.", min=1)] = 32,
     resume: Annotated[bool, typer.Option(help="Continue from OUT's last checkpoint.")] = False,
     threads: Annotated[int, typer.Option(help="CPU threads for torch.", min=1)] = 1,
+    before_onset: Annotated[
+        str,
+        typer.Option(
+            help="Extra training samples per event, this many frames (20 Hz) before the onset, "
+            "comma-separated (e.g. 20,40); validation stays at the onset."
+        ),
+    ] = "",
 ) -> None:
     """Train a trajectory predictor on recorded events (best and last checkpoints in --out)."""
     import torch
@@ -296,6 +303,10 @@ def train_command(
     from predictor.train import train
 
     torch.set_num_threads(threads)
+    try:
+        extra = [int(f) for f in before_onset.split(",") if f.strip()]
+    except ValueError:
+        fail(f"--before-onset {before_onset!r}: expected comma-separated frame counts", 2)
     if not data.exists():
         fail(f"{data}: no such dataset or run folder", 2)
     columns = (
@@ -328,7 +339,7 @@ def train_command(
         try:
             result = train(
                 data, model, config, out, epochs, seed, lr=lr, batch_size=batch_size,
-                resume=resume, on_progress=progress,
+                resume=resume, before_onset=extra, on_progress=progress,
             )  # fmt: skip
         except (ValueError, FileNotFoundError) as err:
             fail(str(err))

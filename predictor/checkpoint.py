@@ -39,6 +39,16 @@ OPTIMIZER_FORMAT = "predictor-optimizer"
 CHECKPOINT_VERSION = 1
 _MAX_HEADER = 100_000_000
 
+CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+"""The checkpoints shipped with the package (`docs/predictor.md` says how they were made)."""
+SHIPPED_CHECKPOINTS: Mapping[str, Path] = {
+    "risk_aware": CHECKPOINT_DIR / "risk_aware_small.json",
+    "mtr": CHECKPOINT_DIR / "mtr_small.json",
+}
+"""The shipped small checkpoints by model name: the risk-aware model and its MTR baseline."""
+DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINTS["risk_aware"]
+"""The predictor `cosim run` uses unless told otherwise."""
+
 
 @dataclass(frozen=True)
 class CheckpointInfo:

@@ -25,6 +25,9 @@ import numpy as np
 
 from predictor._types import FloatArray, IntArray
 
+EVENT_ONSET_FRAME = 100
+"""Frame of the hazard onset in a recorded event window (`shared/spec/data.md`)."""
+
 RISK_LEVELS_3: tuple[float, ...] = (300.0, 600.0, 999.0)
 """The paper's three risk intention queries (raw 0..999 risk scale)."""
 RISK_LEVELS_4: tuple[float, ...] = (300.0, 500.0, 650.0, 999.0)
@@ -37,7 +40,9 @@ class TaskConfig:
 
     Attributes:
         record_hz: rate of the recorded tracks (Hz).
-        onset_frame: recorded frame of the hazard onset, the prediction time t0.
+        onset_frame: recorded frame of the prediction time t0: the hazard onset
+            (`EVENT_ONSET_FRAME`), the only t0 that evaluation uses; training may add samples
+            at earlier frames (`before_onset`).
         n_frames: recorded frames per event window.
         stride: recorded frames per model step (2: 10 Hz from 20 Hz).
         history_steps: model steps of history, the onset included.
@@ -81,6 +86,14 @@ class TaskConfig:
                 f"TaskConfig: the future reaches frame {self.future_frames[-1]}, but a window "
                 f"has frames 0..{self.n_frames - 1}"
             )
+
+    def before_onset(self, frames: int) -> TaskConfig:
+        """The same task predicted `frames` recorded frames before the hazard onset.
+
+        Extra training samples (`shared/spec/metrics.md` allows them): same shapes, the
+        history and future grids moved back; collision times stay relative to t0.
+        """
+        return dataclasses.replace(self, onset_frame=EVENT_ONSET_FRAME - frames)
 
     @property
     def dt(self) -> float:

@@ -50,7 +50,7 @@ import torch
 
 import risk
 from predictor._types import AnyArray, BoolArray, FloatArray, IntArray
-from predictor.config import TaskConfig
+from predictor.config import EVENT_ONSET_FRAME, TaskConfig
 from predictor.features import (
     AGENT_LAYOUT,
     COLLISION_GROUPS,
@@ -474,7 +474,10 @@ def _event_sample(
     n_max = task.max_agents
     hist, fut, onset = task.history_frames, task.future_frames, task.onset_frame
     if not w.valid[0, onset]:
-        raise ValueError(f"event {event_id}: the target is not recorded at the onset frame")
+        raise ValueError(f"event {event_id}: the target is not recorded at frame {onset}")
+    if collision_time is not None:
+        # Recorded relative to the hazard onset; a sample taken earlier counts from its t0.
+        collision_time += (EVENT_ONSET_FRAME - onset) / task.record_hz
     origin = np.array([w.x[0, onset], w.y[0, onset], w.heading[0, onset]])
     masses = np.array([risk.mass_of_vclass(c) for c in w.vclass])
     for c in w.vclass:
@@ -634,7 +637,9 @@ def samples_from_tables(
     Also the entry for live use: build the three tables of the current windows and convert.
 
     Returns:
-        One sample per row of `events`, in the order of `events`.
+        One sample per row of `events`, in the order of `events`, predicted at
+        `task.onset_frame`. At a frame before the onset (`TaskConfig.before_onset`), events
+        whose target is not yet recorded there are left out.
 
     Raises:
         ValueError: a table lacks columns, an event has no tracks for its target or the target
@@ -666,6 +671,8 @@ def samples_from_tables(
         take = order[lo:hi]
         cols = {k: v[take] for k, v in columns.items() if k not in ("event_id", "vehicle_id")}
         w = _window(event_id, target_id, cols, columns["vehicle_id"][take], task.n_frames)
+        if task.onset_frame != EVENT_ONSET_FRAME and not w.valid[0, task.onset_frame]:
+            continue  # an extra training time before the target was recorded
         parts.append(_event_sample(event_id, collision_time, rel_speed, w, lane_points, task))
     if not parts:
         return empty_samples(task)

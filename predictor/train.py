@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,7 +41,7 @@ from predictor.checkpoint import (
 from predictor.config import model_config
 from predictor.inference import evaluate, predict_samples
 from predictor.intentions import dataset_intentions, save_intentions
-from predictor.samples import default_cache_dir, iterate_batches, load_samples
+from predictor.samples import Samples, default_cache_dir, iterate_batches, load_samples
 
 LR_HALVINGS = (0.5, 0.625, 0.75, 0.875)
 """Fractions of the epochs at which the learning rate halves (the paper's 100/125/150/175 of
@@ -127,6 +127,7 @@ def train(
     resume: bool = False,
     cache_dir: Path | str | bool | None = True,
     overrides: Mapping[str, Any] | None = None,
+    before_onset: Sequence[int] = (),
     on_progress: Callable[[Progress], None] | None = None,
 ) -> TrainResult:
     """Train a model of `MODEL_NAMES` (not the physics ones) on a dataset or run folder.
@@ -148,6 +149,9 @@ def train(
         resume: continue from `out_dir/last.json` if it exists (its config must match).
         cache_dir: the sample cache (see `predictor.samples.load_samples`).
         overrides: config fields to replace (ablations, e.g. `{"rse": False}`).
+        before_onset: extra training samples per event, predicted this many recorded frames
+            before the onset (e.g. `(20, 40)`: 1 s and 2 s earlier); validation and
+            evaluation stay at the onset.
         on_progress: called after every step and every epoch.
 
     Returns:
@@ -170,7 +174,20 @@ def train(
         cache = None
     else:
         cache = Path(cache_dir)
-    train_set = load_samples(data_dir, "train", config.task, cache)
+    for frames in before_onset:
+        if not 0 < frames <= config.task.history_frames[0]:
+            raise ValueError(
+                f"before_onset: {frames} frames leaves no full history in the window "
+                f"(1..{config.task.history_frames[0]})"
+            )
+    train_set = Samples.concat(
+        [load_samples(data_dir, "train", config.task, cache)]
+        + [
+            load_samples(data_dir, "train", config.task.before_onset(f), cache)
+            for f in sorted(set(before_onset))
+        ],
+        config.task,
+    )
     val_set = load_samples(data_dir, "val", config.task, cache)
     if len(train_set) == 0 or len(val_set) == 0:
         raise ValueError(
@@ -254,6 +271,7 @@ def train(
                 "weight_decay": weight_decay,
                 "grad_clip": grad_clip,
                 "overrides": dict(overrides or {}),
+                "before_onset": sorted(set(before_onset)),
             },
             "train_events": len(train_set),
             "val_events": len(val_set),

@@ -229,3 +229,26 @@ def test_an_unwritable_cache_warns_and_still_loads(run_dir: Path, tmp_path: Path
     with pytest.warns(UserWarning, match="samples not cached"):
         part = load_samples(run_dir, "train", cache_dir=blocker / "cache")
     assert len(part) > 0
+
+
+def test_samples_before_the_onset_move_the_time_grid(samples: Samples, run_dir: Path) -> None:
+    early_task = TASK.before_onset(20)
+    assert early_task.onset_frame == 80
+    assert early_task.history_frames[-1] == 80 and early_task.future_frames[0] == 81
+    early = load_samples(run_dir, task=early_task, cache_dir=False)
+    tracks = tracks_of(run_dir)
+    # Targets are recorded through their whole window: no event is left out.
+    np.testing.assert_array_equal(early.event_id, samples.event_id)
+    assert early.agents.shape == samples.agents.shape
+    for i, event_id in enumerate(early.event_id):
+        sel = (tracks["event_id"] == event_id) & (tracks["role"] == "target")
+        at = tracks["frame"][sel] == 80
+        np.testing.assert_allclose(
+            early.origin[i, :2], [tracks["x"][sel][at][0], tracks["y"][sel][at][0]], atol=1e-9
+        )
+    # Collision times count from each sample's t0: one second later than from the onset.
+    hit = np.isfinite(samples.collision_time)
+    np.testing.assert_allclose(early.collision_time[hit], samples.collision_time[hit] + 1.0)
+    assert np.isnan(early.collision_time[~hit]).all()
+    with pytest.raises(ValueError, match="positive"):
+        TASK.before_onset(100)

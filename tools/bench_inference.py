@@ -1,0 +1,148 @@
+"""Benchmark inference latency: one batched `predict` call for 1 and 8 targets on one thread.
+
+    python -m tools.bench_inference                     # the shipped checkpoints
+    python -m tools.bench_inference --checkpoint A.json --checkpoint B.json
+
+The issue's target: the small risk-aware model predicts 8 targets in under 20 ms, so that it
+runs inside a 20 Hz loop. Samples are real: a short `cosim run` on `ring_merge` (or `--data`).
+Reported per model and batch size: the median and 95th percentile wall time of `predict`
+(encoder, decoder, NMS) and, separately, of building the batch from the tables
+(`predictor.samples.samples_from_tables`, risk features included), which a live loop pays too.
+The process is pinned to one core and torch to one thread before anything is timed.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+if hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pyarrow.compute as pc  # noqa: E402
+import pyarrow.parquet as pq  # noqa: E402
+import torch  # noqa: E402
+
+from predictor.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint  # noqa: E402
+from predictor.samples import load_samples, samples_from_tables  # noqa: E402
+from tools.benchdoc import write_section  # noqa: E402
+
+BATCHES = (1, 8)
+TARGET_MS = 20.0
+
+
+def timed(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Median and 95th percentile wall time of `fn` (ms) over `repeat` calls after 3 warm-ups."""
+    for _ in range(3):
+        fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    times.sort()
+    return statistics.median(times), times[min(len(times) - 1, int(0.95 * len(times)))]
+
+
+def make_run(folder: Path) -> Path:
+    """A short hazard run with 8 targets: the samples the latencies are measured on."""
+    cmd = [
+        sys.executable, "-m", "cosim", "run", "--net", "ring_merge", "--hazards", "16",
+        "--targets", "8", "--seed", "3", "--out", str(folder),
+    ]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True)
+    return folder
+
+
+def main() -> None:
+    """Measure, print, and write the `inference` section of docs/benchmarks.md."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--checkpoint", action="append", type=Path, help="checkpoint JSON")
+    parser.add_argument("--data", type=Path, help="a run or dataset folder (default: a new run)")
+    parser.add_argument("--repeat", type=int, default=200)
+    parser.add_argument("--no-doc", action="store_true", help="print only")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    checkpoints = args.checkpoint or [p for p in SHIPPED_CHECKPOINTS.values() if p.is_file()]
+    if not checkpoints:
+        raise SystemExit("no checkpoint: pass --checkpoint or ship predictor/checkpoints/")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        data = args.data or make_run(Path(tmp) / "run")
+        rows = []
+        for path in checkpoints:
+            model, info = load_checkpoint(path, "cpu")
+            samples = load_samples(data, None, info.config.task, cache_dir=False)
+            if len(samples) < max(BATCHES):
+                raise SystemExit(f"{data}: {len(samples)} samples, need {max(BATCHES)}")
+            params = sum(p.numel() for p in model.parameters())
+            for b in BATCHES:
+                batch = samples.batch(np.arange(b))
+                median, p95 = timed(
+                    lambda batch=batch, model=model: model.predict(batch), args.repeat
+                )
+                rows.append((path.name, info.model_name, params, b, median, p95))
+        # Building samples from tables: the same events, taken 8 at a time.
+        run = next(iter(sorted(Path(data).glob("**/events.parquet")))).parent
+        events = pq.read_table(run / "events.parquet")
+        tracks = pq.read_table(run / "tracks.parquet")
+        lanes = pq.read_table(run / "lanes.parquet")
+        build = []
+        task = load_checkpoint(checkpoints[0], "cpu")[1].config.task
+        for b in BATCHES:
+            ev = events.slice(0, b)
+            tr = tracks.filter(pc.is_in(tracks["event_id"], ev["event_id"]))
+            median, p95 = timed(
+                lambda ev=ev, tr=tr: samples_from_tables(ev, tr, lanes, task), args.repeat // 10
+            )
+            build.append((b, median, p95))
+
+    lines = [
+        "| checkpoint | model | parameters | targets | predict median (ms) | p95 (ms) |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for name, model_name, params, b, median, p95 in rows:
+        lines.append(f"| {name} | {model_name} | {params:,} | {b} | {median:.1f} | {p95:.1f} |")
+    lines += [
+        "",
+        "Building the samples from the tables (agent frames, map polylines, risk features):",
+        "",
+        "| targets | build median (ms) | p95 (ms) |",
+        "|---:|---:|---:|",
+    ]
+    lines += [f"| {b} | {median:.1f} | {p95:.1f} |" for b, median, p95 in build]
+    small = [r for r in rows if r[1] == "risk_aware" and r[3] == 8]
+    verdict = (
+        f"8 targets, risk_aware: {small[0][4]:.1f} ms median against the {TARGET_MS:.0f} ms "
+        f"target ({'met' if small[0][4] < TARGET_MS else 'missed'})."
+        if small
+        else "No risk_aware checkpoint measured."
+    )
+    body = (
+        f"One core, one torch thread, {args.repeat} calls after 3 warm-ups, wall time. "
+        + verdict
+        + "\n\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+    print(body)
+    if not args.no_doc:
+        command = "python -m tools.bench_inference" + (
+            "".join(f" --checkpoint {p}" for p in args.checkpoint) if args.checkpoint else ""
+        )
+        write_section("inference", "Inference latency", command, body)
+
+
+if __name__ == "__main__":
+    main()
