@@ -208,10 +208,18 @@ COLLISION_GROUPS: tuple[str, ...] = (
 """The paper's Table III groups by the target's collision time tc after onset:
 none within 5 s, tc <= 1 s, 1 < tc <= 2 s, 2 < tc <= 5 s (`shared/spec/metrics.md`)."""
 
+COLLISION_HORIZON = 5.0
+"""A contact later than this (s after onset) is no collision for the groups."""
+
 
 def collision_group(collision_time: float | None) -> int:
-    """Index into `COLLISION_GROUPS` of a collision time (s after onset; None: no collision)."""
+    """Index into `COLLISION_GROUPS` of a collision time (s after onset; None: no collision).
+
+    A contact after `COLLISION_HORIZON` counts as none (the spec: no collision within 5 s).
+    """
     if collision_time is None or not np.isfinite(collision_time):
+        return 0
+    if collision_time > COLLISION_HORIZON:
         return 0
     if collision_time <= 1.0:
         return 1

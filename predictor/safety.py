@@ -44,16 +44,40 @@ class ModeOutcomes:
     """What each predicted mode leads to.
 
     Attributes:
+        risk_steps: `(E, K, Tf)` R_0 / 999 at each future step (the risk curve of Fig. 7).
         risk: r_m `(E, K)`, max over steps of R_0 / 999.
         contact: `(E, K)` the mode touches another vehicle's footprint.
         contact_time: `(E, K)` s after onset of the first contact (`HORIZON` if none).
         contact_speed: `(E, K)` relative speed (m/s) at the first contact (0 if none).
     """
 
+    risk_steps: FloatArray
     risk: FloatArray
     contact: BoolArray
     contact_time: FloatArray
     contact_speed: FloatArray
+
+    def subset(self, index: IntArray | BoolArray) -> ModeOutcomes:
+        """The outcomes of the samples at `index` (positions or a boolean mask over E)."""
+        idx = np.asarray(index)
+        return ModeOutcomes(
+            risk_steps=self.risk_steps[idx],
+            risk=self.risk[idx],
+            contact=self.contact[idx],
+            contact_time=self.contact_time[idx],
+            contact_speed=self.contact_speed[idx],
+        )
+
+    @staticmethod
+    def concat(parts: list[ModeOutcomes]) -> ModeOutcomes:
+        """The outcomes of every part, samples in order (at least one part)."""
+        return ModeOutcomes(
+            risk_steps=np.concatenate([p.risk_steps for p in parts]),
+            risk=np.concatenate([p.risk for p in parts]),
+            contact=np.concatenate([p.contact for p in parts]),
+            contact_time=np.concatenate([p.contact_time for p in parts]),
+            contact_speed=np.concatenate([p.contact_speed for p in parts]),
+        )
 
 
 def path_states(
@@ -130,7 +154,7 @@ def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -
         mass=field("mass", 1500.0),
     )
     pair = risk.pairwise_risk(target, others, valid=valid[:, None])
-    r = pair.R_0.max(axis=-1) / risk.DEFAULT_RISK_PARAMS.risk_cap  # (E, K)
+    steps = pair.R_0 / risk.DEFAULT_RISK_PARAMS.risk_cap  # (E, K, Tf)
 
     boxes_t = target.boxes()[:, :, None]  # (E, K, 1, Tf, 5)
     boxes_o = others.boxes()  # (E, 1, V, Tf, 5)
@@ -148,7 +172,8 @@ def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -
     )
     times = np.asarray(task.future_times)
     return ModeOutcomes(
-        risk=r,
+        risk_steps=steps,
+        risk=steps.max(axis=-1),
         contact=touches,
         contact_time=np.where(touches, times[np.minimum(first, tf - 1)], HORIZON),
         contact_speed=np.where(touches, speed_at, 0.0),
@@ -181,7 +206,99 @@ def _pick(errors: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 def _mean(x: AnyArray) -> float:
-    return float(np.mean(x)) if len(x) else float("nan")
+    return float(np.mean(x)) if x.size else float("nan")
+
+
+def ground_truth_risk(samples: Samples) -> FloatArray:
+    """r_gt `(E,)`: max over the valid future steps of the true R_0 / 999 (`future_risk`)."""
+    r_channel = RISK_CHANNELS.index("risk")
+    future_r = samples.future_risk[..., r_channel] * samples.future_valid[:, 0]
+    r_gt: FloatArray = future_r.max(axis=1).astype(np.float64)
+    return r_gt
+
+
+def collision_probability(outcomes: ModeOutcomes, probabilities: ArrayLike) -> FloatArray:
+    """P `(E,)`, the estimated collision probability of Section VI.B.
+
+    The sum of the probabilities `(E, k)` (renormalised over the k modes given) of the modes
+    that make contact.
+    """
+    p: FloatArray = (np.asarray(probabilities, dtype=np.float64) * outcomes.contact).sum(axis=1)
+    return p
+
+
+def tailored_metrics(
+    outcomes: ModeOutcomes,
+    probabilities: ArrayLike,
+    samples: Samples,
+    risk_query: ArrayLike | None = None,
+    risk_levels: tuple[float, ...] = (),
+    mode_risk: ArrayLike | None = None,
+) -> dict[str, float]:
+    """The tailored metrics from the outcomes of the top modes (see `safety_metrics`).
+
+    Args:
+        outcomes: `mode_outcomes` of the top k modes `(E, k)`, most probable first.
+        probabilities: `(E, k)` renormalised over those k modes (`top_k`).
+        samples: the E samples (ground truth).
+        risk_query: `(E, k)` int, the risk intention of each of those modes; None to skip.
+        risk_levels: the raw levels `risk_query` indexes.
+        mode_risk: `(E, k, Tf, 3)` the APR head's risk channels of those modes; None to skip.
+    """
+    p = np.asarray(probabilities, dtype=np.float64)
+    if p.shape != outcomes.contact.shape or len(samples) != p.shape[0]:
+        raise ValueError(
+            f"probabilities {p.shape}, outcomes {outcomes.contact.shape} and "
+            f"{len(samples)} samples disagree"
+        )
+    r_gt = ground_truth_risk(samples)
+    collided = samples.group != COLLISION_GROUPS.index("non_collision")
+    safe = ~collided
+
+    risk_err = np.abs(outcomes.risk - r_gt[:, None])[safe]
+    velo_err = np.abs(outcomes.contact_speed - samples.collision_rel_speed[:, None])[collided]
+    time_err = np.abs(outcomes.contact_time - samples.collision_time[:, None])[collided]
+    r1, r6 = _pick(risk_err)
+    v1, v6 = _pick(velo_err)
+    t1, t6 = _pick(time_err)
+    p_coll = collision_probability(outcomes, p)
+    metrics: dict[str, float] = {
+        "MSE_risk_k1": _mean((100.0 * r1) ** 2),
+        "MSE_risk_k6": _mean((100.0 * r6) ** 2),
+        "MR_risk_k6": _mean(r6 > RISK_MISS),
+        "MSE_velo_k1": _mean(v1**2),
+        "MSE_velo_k6": _mean(v6**2),
+        "MR_velo_k6": _mean(v6 > VELOCITY_MISS),
+        "MSE_time_k1": _mean(t1**2),
+        "MSE_time_k6": _mean(t6**2),
+        "MR_time_k6": _mean(t6 > TIME_MISS),
+        "MR_coll_k1": _mean(~outcomes.contact[collided, 0]),
+        "MR_coll_k6": _mean(~outcomes.contact[collided].any(axis=1)),
+        "P_coll_collision": _mean(p_coll[collided]),
+        "P_coll_non_collision": _mean(p_coll[safe]),
+        "P_coll_all": _mean(p_coll),
+        "AUC_P_coll": roc_auc(p_coll, collided),
+        "n_collision": float(collided.sum()),
+        "n_non_collision": float(safe.sum()),
+    }
+    if risk_query is not None:
+        query = np.asarray(risk_query)
+        for j, level in enumerate(risk_levels):
+            mine = query == j
+            metrics[f"crash_rate_q{level:g}"] = _mean(outcomes.contact[mine])
+            metrics[f"mean_R0_q{level:g}"] = _mean(
+                outcomes.risk[mine] * risk.DEFAULT_RISK_PARAMS.risk_cap
+            )
+            metrics[f"modes_q{level:g}"] = float(mine.sum())
+    if mode_risk is not None:
+        r_channel = RISK_CHANNELS.index("risk")
+        r_head = np.asarray(mode_risk, dtype=np.float64)[..., r_channel].max(axis=-1)  # (E, k)
+        head_err = np.abs(r_head - r_gt[:, None])
+        h1, h6 = _pick(head_err[safe])
+        metrics["APR_MSE_risk"] = _mean((100.0 * h1) ** 2)
+        metrics["APR_MSE_risk_k6"] = _mean((100.0 * h6) ** 2)
+        metrics["APR_MAE_risk"] = _mean(head_err[:, 0])
+    return metrics
 
 
 def safety_metrics(
@@ -212,60 +329,27 @@ def safety_metrics(
         `MSE_risk_k1`, `MSE_risk_k6`, `MR_risk_k6` (non-collision samples); `MSE_velo_k1`,
         `MSE_velo_k6`, `MR_velo_k6`, `MSE_time_k1`, `MSE_time_k6`, `MR_time_k6`,
         `MR_coll_k1`, `MR_coll_k6` (collision samples); `P_coll_collision`,
-        `P_coll_non_collision`, `AUC_P_coll` (all samples); with `risk_query`
-        `crash_rate_q{level}`, `mean_R0_q{level}` per level; with `mode_risk` `APR_MSE_risk`
-        (non-collision, most probable mode) and `APR_MAE_risk` (all samples); the sample
-        counts `n_collision`, `n_non_collision`. NaN where a population is empty.
+        `P_coll_non_collision`, `P_coll_all`, `AUC_P_coll` (P over the top k, renormalised);
+        with `risk_query` `crash_rate_q{level}`, `mean_R0_q{level}` (mean over the top k
+        modes of that level of their max R_0, raw 0..999) and `modes_q{level}` per level;
+        with `mode_risk` `APR_MSE_risk` (the most probable mode's head risk, max over steps,
+        against r_gt, non-collision samples, x 100 squared as MSE_risk), `APR_MSE_risk_k6`
+        (the best of the top k) and `APR_MAE_risk` (most probable mode, all samples); the
+        sample counts `n_collision`, `n_non_collision`. NaN where a population is empty.
+        Units: MSE_risk in (100 r)^2, MSE_velo in (m/s)^2, MSE_time in s^2.
     """
     pred = np.asarray(trajectories, dtype=np.float64)
     prob = np.asarray(probabilities, dtype=np.float64)
     order = np.argsort(-prob, axis=1, kind="stable")[:, :k]
     top, p = top_k(pred, prob, k)
-    out = mode_outcomes(top, samples, task)
-    r_channel = RISK_CHANNELS.index("risk")
-    future_r = samples.future_risk[..., r_channel] * samples.future_valid[:, 0]
-    r_gt = future_r.max(axis=1).astype(np.float64)
-    collided = samples.group != COLLISION_GROUPS.index("non_collision")
-    safe = ~collided
-
-    risk_err = np.abs(out.risk - r_gt[:, None])[safe]
-    velo_err = np.abs(out.contact_speed - samples.collision_rel_speed[:, None])[collided]
-    time_err = np.abs(out.contact_time - samples.collision_time[:, None])[collided]
-    r1, r6 = _pick(risk_err)
-    v1, v6 = _pick(velo_err)
-    t1, t6 = _pick(time_err)
-    p_coll = (p * out.contact).sum(axis=1)
-    metrics: dict[str, float] = {
-        "MSE_risk_k1": _mean((100.0 * r1) ** 2),
-        "MSE_risk_k6": _mean((100.0 * r6) ** 2),
-        "MR_risk_k6": _mean(r6 > RISK_MISS),
-        "MSE_velo_k1": _mean(v1**2),
-        "MSE_velo_k6": _mean(v6**2),
-        "MR_velo_k6": _mean(v6 > VELOCITY_MISS),
-        "MSE_time_k1": _mean(t1**2),
-        "MSE_time_k6": _mean(t6**2),
-        "MR_time_k6": _mean(t6 > TIME_MISS),
-        "MR_coll_k1": _mean(~out.contact[collided, 0]),
-        "MR_coll_k6": _mean(~out.contact[collided].any(axis=1)),
-        "P_coll_collision": _mean(p_coll[collided]),
-        "P_coll_non_collision": _mean(p_coll[safe]),
-        "AUC_P_coll": roc_auc(p_coll, collided),
-        "n_collision": float(collided.sum()),
-        "n_non_collision": float(safe.sum()),
-    }
-    if risk_query is not None:
-        query: IntArray = np.take_along_axis(np.asarray(risk_query), order, axis=1)
-        for j, level in enumerate(risk_levels):
-            mine = query == j
-            metrics[f"crash_rate_q{level:g}"] = _mean(out.contact[mine])
-            metrics[f"mean_R0_q{level:g}"] = _mean(
-                out.risk[mine] * risk.DEFAULT_RISK_PARAMS.risk_cap
-            )
-    if mode_risk is not None:
-        head = np.take_along_axis(
+    query = (
+        None if risk_query is None else np.take_along_axis(np.asarray(risk_query), order, axis=1)
+    )
+    head = (
+        None
+        if mode_risk is None
+        else np.take_along_axis(
             np.asarray(mode_risk, dtype=np.float64), order[..., None, None], axis=1
         )
-        r_head = head[:, 0, :, r_channel].max(axis=-1)
-        metrics["APR_MSE_risk"] = _mean((100.0 * (r_head - r_gt))[safe] ** 2)
-        metrics["APR_MAE_risk"] = _mean(np.abs(r_head - r_gt))
-    return metrics
+    )
+    return tailored_metrics(mode_outcomes(top, samples, task), p, samples, query, risk_levels, head)

@@ -65,7 +65,7 @@ from predictor.features import (
     collision_group,
 )
 
-SAMPLES_FORMAT = 2
+SAMPLES_FORMAT = 3
 """Version of the sample arrays; part of the cache key, bump it when the conversion changes."""
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")

@@ -119,12 +119,5 @@ def test_input_scales_name_every_field() -> None:
 
 
 def test_collision_groups() -> None:
-    assert [collision_group(t) for t in (None, 0.05, 1.0, 1.5, 2.0, 3.0, 5.0)] == [
-        0,
-        1,
-        1,
-        2,
-        2,
-        3,
-        3,
-    ]
+    times = (None, float("nan"), 0.05, 1.0, 1.0001, 1.5, 2.0, 2.0001, 3.0, 5.0, 5.0001, 7.0)
+    assert [collision_group(t) for t in times] == [0, 0, 1, 1, 2, 2, 2, 3, 3, 3, 0, 0]

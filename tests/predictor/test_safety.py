@@ -7,7 +7,14 @@ import torch
 from predictor.config import TaskConfig
 from predictor.inference import evaluate_safety, predict_samples
 from predictor.model import RiskAwarePredictor
-from predictor.safety import mode_outcomes, path_states, roc_auc, safety_metrics
+from predictor.safety import (
+    ground_truth_risk,
+    mode_outcomes,
+    path_states,
+    roc_auc,
+    safety_metrics,
+    tailored_metrics,
+)
 from predictor.samples import Samples
 from tests.predictor.conftest import Vehicle, intentions, small, synthetic_scene
 
@@ -126,3 +133,71 @@ def test_evaluate_safety_of_a_model(samples: Samples) -> None:
     for key in ("MSE_risk_k6", "MR_coll_k6", "AUC_P_coll", "crash_rate_q600", "APR_MSE_risk"):
         assert np.isfinite(m[key]), key
     assert m["n_collision"] + m["n_non_collision"] == len(samples)
+
+
+def following() -> Samples:
+    """A target at 20 m/s 30.2 m behind a car at 10 m/s; in truth the target brakes to the
+    car's speed and never touches it. A mode at constant speed closes the 25.7 m gap at
+    10 m/s: first contact at t = 2.57 s, the first step at or after it 2.65 s."""
+    return synthetic_scene(
+        [Vehicle("a", "target", 0.0, 20.0, -4.0), Vehicle("b", "background", 30.2, 10.0)]
+    )
+
+
+def test_a_mode_that_hits_a_moving_partner_and_one_that_passes_beside() -> None:
+    scene = following()
+    hit = np.stack([20.0 * T, np.zeros_like(T)], axis=-1)
+    beside = np.stack([20.0 * T, np.full_like(T, 2.0)], axis=-1)  # 2 m left: 0.2 m clear
+    out = mode_outcomes(np.stack([hit, beside])[None], scene, TASK)
+    assert out.contact.tolist() == [[True, False]]
+    assert out.contact_time[0].tolist() == pytest.approx([2.65, 5.0])
+    assert out.contact_speed[0].tolist() == pytest.approx([10.0, 0.0], abs=1e-6)
+    assert out.risk[0, 0] == 1.0 and 0.0 < out.risk[0, 1] < 1.0
+    np.testing.assert_array_equal(out.risk, out.risk_steps.max(axis=-1))
+
+
+def test_risk_error_of_a_non_collision_sample() -> None:
+    scene = following()
+    r_gt = float(ground_truth_risk(scene)[0])
+    assert 0.0 < r_gt < 1.0  # close behind a slower car, braking, no contact
+    truth = scene.future[:, 0, :, :2][:, None].astype(np.float64)
+    hit = np.stack([20.0 * T, np.zeros_like(T)], axis=-1)[None, None]
+    modes = np.concatenate([hit, truth], axis=1)  # the collision is the most probable mode
+    m = safety_metrics(modes, np.array([[0.8, 0.2]]), scene, TASK)
+    assert (m["n_collision"], m["n_non_collision"]) == (0.0, 1.0)
+    assert m["MSE_risk_k1"] == pytest.approx((100.0 * (1.0 - r_gt)) ** 2)
+    # The true path through the risk code again: the same risk up to the step-wise speed.
+    assert m["MSE_risk_k6"] < 1.0 and m["MR_risk_k6"] == 0.0
+    assert m["P_coll_non_collision"] == pytest.approx(0.8)
+    assert np.isnan(m["MSE_velo_k1"]) and np.isnan(m["MR_coll_k6"])
+
+
+def test_only_the_top_6_count_and_their_probabilities_are_renormalised() -> None:
+    scene = rear_end()
+    cv = np.stack([20.0 * T, np.zeros_like(T)], axis=-1)
+    still = np.zeros_like(cv)
+    # 8 modes: the colliding one is 3rd most probable (0.2); the least probable two also
+    # collide but fall outside the top 6 (kept mass 0.9).
+    modes = np.stack([still, still, cv, still, still, still, cv, cv])[None]
+    probs = np.array([[0.3, 0.15, 0.2, 0.1, 0.1, 0.05, 0.05, 0.05]])
+    m = safety_metrics(modes, probs, scene, TASK)
+    assert m["P_coll_collision"] == pytest.approx(0.2 / 0.9)
+    assert m["MR_coll_k1"] == 1.0 and m["MR_coll_k6"] == 0.0
+    assert m["MSE_time_k6"] == pytest.approx(0.075**2)
+    top1 = safety_metrics(modes, probs, scene, TASK, k=1)
+    assert top1["P_coll_collision"] == 0.0 and top1["MR_coll_k6"] == 1.0
+
+
+def test_metrics_of_groups_of_samples_from_their_outcomes() -> None:
+    scenes = Samples.concat([rear_end(), following()], TASK)
+    cv = np.stack([20.0 * T, np.zeros_like(T)], axis=-1)
+    modes = np.stack([cv, np.zeros_like(cv)])[None].repeat(2, axis=0)
+    probs = np.array([[0.7, 0.3], [0.4, 0.6]])
+    out = mode_outcomes(modes, scenes, TASK)
+    m = tailored_metrics(out, probs, scenes)
+    assert (m["P_coll_collision"], m["P_coll_non_collision"]) == pytest.approx((0.7, 0.4))
+    assert m["AUC_P_coll"] == 1.0 and m["P_coll_all"] == pytest.approx(0.55)
+    first = tailored_metrics(out.subset(np.array([0])), probs[:1], scenes.subset([0]))
+    assert first["MSE_time_k1"] == m["MSE_time_k1"] and np.isnan(first["MSE_risk_k1"])
+    with pytest.raises(ValueError, match="disagree"):
+        tailored_metrics(out, probs[:1], scenes)
