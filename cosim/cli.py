@@ -338,6 +338,78 @@ def train_command(
     )
 
 
+@app.command("evaluate")
+def evaluate_command(
+    data: Annotated[Path, typer.Option(help="Dataset folder (manifest.json) or a run folder.")],
+    models: Annotated[
+        str,
+        typer.Option(
+            help="Comma-separated: cv, ca, checkpoints (JSON, stem or training folder), "
+            "optionally LABEL=PATH."
+        ),
+    ],
+    out: Annotated[Path, typer.Option(help="Where metrics.json, the tables and Parquet go.")],
+    split: Annotated[str, typer.Option(help="train, val, test or holdout.")] = "test",
+    batch_size: Annotated[int, typer.Option(help="Samples per prediction batch.", min=1)] = 64,
+    cache: Annotated[
+        Path | None, typer.Option(help="Sample cache folder [default: DATA/.predictor_cache].")
+    ] = None,
+    threads: Annotated[int, typer.Option(help="CPU threads for torch.", min=1)] = 1,
+) -> None:
+    """Evaluate models on one split: the paper's classical and safety-critical metrics.
+
+    Writes metrics.json (every metric, per model, per collision group, k = 1 and 6),
+    tables.md and CSVs laid out as the paper's Tables III, IV and VIII and the collision
+    probability, predictions.parquet and samples.parquet.
+    """
+    import shlex
+    import sys
+
+    import torch
+
+    from predictor.evaluation import evaluate_models, load_models, parse_models, write_evaluation
+    from predictor.samples import SPLITS
+    from predictor.tables import SUMMARY, build_table, group_counts, markdown
+
+    torch.set_num_threads(threads)
+    if split not in SPLITS:
+        fail(f"unknown split {split!r}; known: {', '.join(SPLITS)}", 2)
+    if not data.exists():
+        fail(f"{data}: no such dataset or run folder", 2)
+    try:
+        sources = load_models(parse_models(models))
+    except ValueError as err:
+        fail(str(err), 2)
+    columns = (
+        TextColumn("[bold]evaluate"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TextColumn("{task.fields[what]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as bar:
+        task = bar.add_task("evaluate", total=None, what="loading samples")
+
+        def progress(what: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, what=what)
+
+        try:
+            evaluation = evaluate_models(
+                data, split, sources, cache if cache is not None else True, batch_size,
+                on_progress=progress,
+            )  # fmt: skip
+        except ValueError as err:
+            fail(str(err))
+    command = shlex.join(["cosim", *sys.argv[1:]])
+    doc = write_evaluation(evaluation, out, command)
+    console.print(
+        markdown(build_table(doc, SUMMARY)) + "\n"
+        f"{len(evaluation.samples)} {split} samples ({group_counts(doc)}), "
+        f"{len(sources)} models -> {out}/metrics.json, tables.md",
+        highlight=False,
+    )
+
+
 def main() -> None:
     """Entry point for `python -m cosim`."""
     app(prog_name="cosim")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,12 +53,18 @@ def predict_samples(
     samples: Samples,
     batch_size: int = 64,
     device: torch.device | str = "cpu",
+    on_batch: Callable[[int, int], None] | None = None,
 ) -> SamplePredictions:
-    """Predict every sample, `batch_size` targets per call of `model.predict`."""
+    """Predict every sample, `batch_size` targets per call of `model.predict`.
+
+    `on_batch(done, total)` is called after each batch (samples done, samples in all).
+    """
     parts: list[Prediction] = []
     for start in range(0, len(samples), batch_size):
         index = np.arange(start, min(start + batch_size, len(samples)))
         parts.append(model.predict(samples.batch(index, device)))
+        if on_batch is not None:
+            on_batch(int(index[-1]) + 1, len(samples))
     if not parts:
         raise ValueError("predict_samples: no samples")
 

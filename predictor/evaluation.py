@@ -1,0 +1,541 @@
+"""Evaluate models on one split: every metric of `shared/spec/metrics.md`, and its files.
+
+`evaluate_models(data_dir, split, models)` predicts every model on the same samples and
+computes the classical metrics (`predictor.metrics`, per collision group, k = 1 and 6) and
+the tailored ones (`predictor.safety`, over all samples and per group). `write_evaluation`
+writes to a folder:
+
+- `metrics.json`: every number, per model (`METRICS_FORMAT`; NaN written as null).
+- `tables.md`, `table_*.csv`: the paper's tables, generated from `metrics.json`
+  (`predictor.tables`).
+- `predictions.parquet`: one row per (sample, model, mode) of the top 6: `sample_id`,
+  `model`, `mode` (0 = most probable), `probability` (renormalised over the top 6),
+  `risk_query` (null without ERQ), `t`, `x`, `y` (lists over the future steps: s after
+  onset, world-frame m), and the mode's outcomes `contact`, `contact_time` (s; 5 if none),
+  `contact_speed` (m/s; 0 if none), `max_risk` (r_m = max R_0 / 999).
+- `samples.parquet`: one row per sample: `sample_id`, `event_id`, `group`,
+  `collision_time`, `collision_rel_speed` (null: none), `r_gt`, `t`, `x`, `y` (the target's
+  true future, world frame, NaN where not recorded), `valid`.
+
+A model is `cv`, `ca` or a checkpoint (its JSON, its stem, or a training folder holding
+`best.json`), optionally labelled `LABEL=PATH`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from predictor._types import AnyArray, FloatArray
+from predictor.baselines import PHYSICS_MODELS, PhysicsPredictor
+from predictor.checkpoint import checkpoint_paths, json_safe, load_checkpoint
+from predictor.config import MODEL_NAMES, ModelConfig, TaskConfig
+from predictor.features import COLLISION_GROUPS, FUTURE_LAYOUT
+from predictor.inference import SamplePredictions, evaluate, predict_samples
+from predictor.metrics import top_k
+from predictor.prediction import Predictor
+from predictor.safety import (
+    ModeOutcomes,
+    ground_truth_risk,
+    mode_outcomes,
+    tailored_metrics,
+)
+from predictor.samples import SPLITS, Samples, load_samples, to_world_frame
+
+METRICS_FORMAT = "predictor-evaluation"
+METRICS_VERSION = 1
+TOP_K = 6
+"""Modes the metrics use (the paper's k = 6)."""
+OUTCOME_CHUNK = 32
+"""Samples per call of `mode_outcomes` (bounds its memory: 32 x 6 modes x 32 vehicles x 50)."""
+
+
+@dataclass(frozen=True)
+class ModelSource:
+    """One model to evaluate.
+
+    Attributes:
+        label: its name in the tables.
+        model_name: `cv`, `ca`, or the checkpoint's model (`MODEL_NAMES`).
+        predictor: the loaded model.
+        config: the checkpoint's config (None for the physics models).
+        checkpoint: the checkpoint JSON (None for the physics models).
+        meta: the checkpoint's meta (training arguments and history).
+    """
+
+    label: str
+    model_name: str
+    predictor: Predictor
+    config: ModelConfig | None = None
+    checkpoint: Path | None = None
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def risk_levels(self) -> tuple[float, ...]:
+        """The risk intention levels of an ERQ model, else ()."""
+        if self.config is None or not self.config.erq:
+            return ()
+        return self.config.risk_levels
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready: model, source, config, weights checksum, training summary."""
+        out: dict[str, Any] = {"model": self.model_name, "source": self.model_name}
+        if self.checkpoint is not None and self.config is not None:
+            doc = json.loads(self.checkpoint.read_text())
+            out.update(
+                source=str(self.checkpoint),
+                weights_sha256=doc.get("weights_sha256"),
+                config=self.config.to_dict(),
+                training=training_summary(self.meta),
+            )
+        return out
+
+
+def training_summary(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """From a checkpoint's meta: epochs run, best epoch, its validation metric, seconds."""
+    history = meta.get("history", [])
+    seconds = sum(float(h.get("seconds", 0.0)) for h in history if isinstance(h, Mapping))
+    args = meta.get("args", {})
+    return {
+        "epochs_run": len(history),
+        "best_epoch": meta.get("best_epoch"),
+        "best_val_minFDE": meta.get("best_metric"),
+        "seconds": seconds,
+        "train_events": meta.get("train_events"),
+        "val_events": meta.get("val_events"),
+        "args": args if isinstance(args, Mapping) else {},
+    }
+
+
+def resolve_checkpoint(path: Path | str) -> Path:
+    """The checkpoint JSON named by `path`.
+
+    `path`: a JSON, a safetensors file, a stem, or a training folder (its `best.json`).
+
+    Raises:
+        ValueError: nothing there.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "best.json"
+    json_path, _ = checkpoint_paths(p)
+    if not json_path.is_file():
+        raise ValueError(f"{path}: no checkpoint there (looked for {json_path})")
+    return json_path
+
+
+def _default_label(json_path: Path) -> str:
+    stem = json_path.with_suffix("").name
+    return json_path.parent.name if stem in ("best", "last") and json_path.parent.name else stem
+
+
+def parse_models(spec: str | Sequence[str]) -> list[tuple[str, str]]:
+    """(label, source) pairs from `cv,ca,runs/a/best.json,ours=runs/b` (or a list of those).
+
+    Raises:
+        ValueError: an empty list, an unknown name, a learned model named without a
+            checkpoint, a missing checkpoint, or a label given twice.
+    """
+    tokens = spec.split(",") if isinstance(spec, str) else list(spec)
+    tokens = [t.strip() for t in tokens if t.strip()]
+    if not tokens:
+        raise ValueError("no models given: name cv, ca or checkpoints, comma-separated")
+    pairs: list[tuple[str, str]] = []
+    for token in tokens:
+        label, _, source = token.rpartition("=")
+        if source in PHYSICS_MODELS:
+            pairs.append((label or source, source))
+            continue
+        if not Path(source).exists() and not checkpoint_paths(source)[0].is_file():
+            if source in MODEL_NAMES:
+                raise ValueError(
+                    f"model {source!r} is learned: give its checkpoint (e.g. "
+                    f"runs/train/{source}/best.json); only cv and ca need none"
+                )
+            raise ValueError(
+                f"unknown model {source!r}: give cv, ca or a checkpoint (JSON, stem or "
+                "training folder)"
+            )
+        json_path = resolve_checkpoint(source)
+        pairs.append((label or _default_label(json_path), str(json_path)))
+    labels = [label for label, _ in pairs]
+    twice = sorted({x for x in labels if labels.count(x) > 1})
+    if twice:
+        raise ValueError(
+            f"model label(s) {', '.join(twice)} given twice: name them LABEL=PATH to tell apart"
+        )
+    return pairs
+
+
+def load_models(pairs: Sequence[tuple[str, str]], device: str = "cpu") -> list[ModelSource]:
+    """Load every model of `parse_models`; physics models take the checkpoints' task.
+
+    Raises:
+        ValueError: a broken checkpoint (`load_checkpoint`'s reasons), or checkpoints made
+            for different tasks (they would need different samples).
+    """
+    learned: list[ModelSource] = []
+    for label, source in pairs:
+        if source in PHYSICS_MODELS:
+            continue
+        model, info = load_checkpoint(source, device)
+        learned.append(
+            ModelSource(label, info.model_name, model, info.config, Path(source), info.meta)  # type: ignore[arg-type]
+        )
+    task = common_task(learned)
+    out: list[ModelSource] = []
+    by_label = {m.label: m for m in learned}
+    for label, source in pairs:
+        if source in PHYSICS_MODELS:
+            out.append(ModelSource(label, source, PhysicsPredictor(source, task)))
+        else:
+            out.append(by_label[label])
+    return out
+
+
+def common_task(models: Sequence[ModelSource]) -> TaskConfig:
+    """The one `TaskConfig` of the learned models (`TaskConfig()` if none).
+
+    Raises:
+        ValueError: two checkpoints were trained on different sample definitions.
+    """
+    tasks = [(m, m.config.task) for m in models if m.config is not None]
+    if not tasks:
+        return TaskConfig()
+    first, task = tasks[0]
+    for other, t in tasks[1:]:
+        if t != task:
+            diff = [
+                f"{k} {getattr(task, k)} vs {getattr(t, k)}"
+                for k in asdict(task)
+                if getattr(task, k) != getattr(t, k)
+            ]
+            raise ValueError(
+                f"{first.checkpoint} and {other.checkpoint} were trained for different tasks "
+                f"({'; '.join(diff)}): evaluate them separately"
+            )
+    return task
+
+
+@dataclass(frozen=True)
+class ModelResult:
+    """One model's predictions (top 6, renormalised) and their outcomes and metrics.
+
+    Attributes:
+        source: the model.
+        trajectories: `(E, k, Tf, 2)` agent frame (m), most probable first.
+        probabilities: `(E, k)`, summing to 1.
+        risk_query: `(E, k)` int or None.
+        mode_risk: `(E, k, Tf, 3)` the APR head's risk channels or None.
+        outcomes: `mode_outcomes` of those modes.
+        classical: `predictor.inference.evaluate`'s `{"k=6": {group: ...}, "k=1": ...}`.
+        tailored: `{group or "all": tailored_metrics(...)}`.
+    """
+
+    source: ModelSource
+    trajectories: FloatArray
+    probabilities: FloatArray
+    risk_query: AnyArray | None
+    mode_risk: FloatArray | None
+    outcomes: ModeOutcomes
+    classical: Mapping[str, Mapping[str, Mapping[str, float]]]
+    tailored: Mapping[str, Mapping[str, float]]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Every model's results on one sample set."""
+
+    data_dir: Path
+    split: str
+    task: TaskConfig
+    samples: Samples
+    results: list[ModelResult]
+
+    def metrics_doc(self, command: str | None = None) -> dict[str, Any]:
+        """The content of `metrics.json` (strict JSON: NaN as None)."""
+        counts = np.bincount(self.samples.group, minlength=len(COLLISION_GROUPS))
+        models: dict[str, Any] = {}
+        for r in self.results:
+            entry = r.source.describe()
+            entry["classical"] = r.classical
+            entry["tailored"] = r.tailored
+            if r.source.risk_levels:
+                overall = r.tailored["all"]
+                entry["risk_queries"] = [
+                    {
+                        "level": level,
+                        "crash_rate": overall[f"crash_rate_q{level:g}"],
+                        "mean_max_R0": overall[f"mean_R0_q{level:g}"],
+                        "modes": overall[f"modes_q{level:g}"],
+                    }
+                    for level in r.source.risk_levels
+                ]
+            models[r.source.label] = entry
+        doc = {
+            "format": METRICS_FORMAT,
+            "version": METRICS_VERSION,
+            "command": command,
+            "data": {
+                "dir": str(self.data_dir),
+                "split": self.split,
+                "samples": len(self.samples),
+                "groups": {g: int(c) for g, c in zip(COLLISION_GROUPS, counts, strict=True)},
+                "task": asdict(self.task),
+            },
+            "k": TOP_K,
+            "models": models,
+        }
+        safe: dict[str, Any] = json_safe(doc)
+        return safe
+
+
+Progress = Callable[[str, int, int], None]
+"""`on_progress(what, done, total)`: `what` names the model and stage; done/total in steps."""
+
+
+def _outcomes(
+    trajectories: FloatArray,
+    samples: Samples,
+    task: TaskConfig,
+    on_chunk: Callable[[int], None] | None,
+) -> ModeOutcomes:
+    parts = []
+    for start in range(0, len(samples), OUTCOME_CHUNK):
+        index = np.arange(start, min(start + OUTCOME_CHUNK, len(samples)))
+        parts.append(mode_outcomes(trajectories[index], samples.subset(index), task))
+        if on_chunk is not None:
+            on_chunk(len(index))
+    return ModeOutcomes.concat(parts)
+
+
+def evaluate_model(
+    source: ModelSource,
+    samples: Samples,
+    task: TaskConfig,
+    batch_size: int = 64,
+    device: str = "cpu",
+    on_step: Callable[[str, int], None] | None = None,
+) -> ModelResult:
+    """Predict and score one model on `samples` (see the module docstring).
+
+    `on_step(stage, n)` is called with `predict` or `outcomes` and the samples just done.
+    """
+    done = [0]
+
+    def predicted(n: int, _total: int) -> None:
+        if on_step is not None:
+            on_step("predict", n - done[0])
+        done[0] = n
+
+    pred = predict_samples(source.predictor, samples, batch_size, device, on_batch=predicted)
+    order = np.argsort(-pred.probabilities, axis=1, kind="stable")[:, :TOP_K]
+    traj, prob = top_k(pred.trajectories, pred.probabilities, TOP_K)
+    query = (
+        None
+        if pred.risk_query is None or not source.risk_levels
+        else np.take_along_axis(pred.risk_query, order, axis=1)
+    )
+    head = (
+        None
+        if pred.mode_risk is None
+        else np.take_along_axis(pred.mode_risk.astype(np.float64), order[..., None, None], axis=1)
+    )
+    top = SamplePredictions(pred.event_id, traj, prob, pred.risk, head, query, pred.origin)
+    classical = evaluate(top, samples)
+    outcomes = _outcomes(
+        traj, samples, task, None if on_step is None else (lambda n: on_step("outcomes", n))
+    )
+    tailored: dict[str, dict[str, float]] = {}
+    for name, sel in [("all", np.ones(len(samples), np.bool_))] + [
+        (g, samples.group == i) for i, g in enumerate(COLLISION_GROUPS)
+    ]:
+        tailored[name] = tailored_metrics(
+            outcomes.subset(sel),
+            prob[sel],
+            samples.subset(sel),
+            None if query is None else query[sel],
+            source.risk_levels,
+            None if head is None else head[sel],
+        )
+    return ModelResult(source, traj, prob, query, head, outcomes, classical, tailored)
+
+
+def evaluate_models(
+    data_dir: Path | str,
+    split: str,
+    models: Sequence[ModelSource],
+    cache_dir: Path | str | bool | None = True,
+    batch_size: int = 64,
+    device: str = "cpu",
+    on_progress: Progress | None = None,
+) -> Evaluation:
+    """Every model on the samples of `split` of a dataset or run folder.
+
+    Raises:
+        ValueError: an unknown split, a split without samples, data that does not convert
+            under the models' task, checkpoints of different tasks.
+    """
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+    if not models:
+        raise ValueError("no models to evaluate")
+    task = common_task(models)
+    samples = load_samples(data_dir, split, task, cache_dir)
+    if len(samples) == 0:
+        raise ValueError(f"{data_dir}: the {split!r} split has no samples")
+    total = 2 * len(samples) * len(models)
+    done = [0]
+    results = []
+    for source in models:
+
+        def step(stage: str, n: int, label: str = source.label) -> None:
+            done[0] += n
+            if on_progress is not None:
+                on_progress(f"{label}: {stage}", done[0], total)
+
+        results.append(evaluate_model(source, samples, task, batch_size, device, step))
+    return Evaluation(Path(data_dir), split, task, samples, results)
+
+
+def _list_column(values: FloatArray) -> pa.Array:
+    """`(R, T)` floats as a list<float64> column."""
+    flat = pa.array(np.ascontiguousarray(values, dtype=np.float64).reshape(-1))
+    offsets = pa.array(np.arange(0, values.size + 1, values.shape[1], dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, flat)
+
+
+def predictions_table(evaluation: Evaluation) -> pa.Table:
+    """`predictions.parquet` (see the module docstring)."""
+    t = evaluation.task.future_times
+    parts = []
+    for r in evaluation.results:
+        e, k = r.probabilities.shape
+        world = to_world_frame(r.trajectories, evaluation.samples.origin).reshape(e * k, -1, 2)
+        query = (
+            pa.nulls(e * k, pa.int64())
+            if r.risk_query is None
+            else pa.array(r.risk_query.reshape(-1).astype(np.int64))
+        )
+        parts.append(
+            pa.table(
+                {
+                    "sample_id": pa.array(np.repeat(np.arange(e, dtype=np.int64), k)),
+                    "model": pa.array([r.source.label] * (e * k), pa.string()),
+                    "mode": pa.array(np.tile(np.arange(k, dtype=np.int16), e)),
+                    "probability": pa.array(r.probabilities.reshape(-1)),
+                    "risk_query": query,
+                    "t": _list_column(np.broadcast_to(t, (e * k, len(t)))),
+                    "x": _list_column(world[..., 0]),
+                    "y": _list_column(world[..., 1]),
+                    "contact": pa.array(r.outcomes.contact.reshape(-1)),
+                    "contact_time": pa.array(r.outcomes.contact_time.reshape(-1)),
+                    "contact_speed": pa.array(r.outcomes.contact_speed.reshape(-1)),
+                    "max_risk": pa.array(r.outcomes.risk.reshape(-1)),
+                }
+            )
+        )
+    return pa.concat_tables(parts)
+
+
+def samples_table(evaluation: Evaluation) -> pa.Table:
+    """`samples.parquet` (see the module docstring)."""
+    s = evaluation.samples
+    t = evaluation.task.future_times
+    gt = s.future[:, 0][..., FUTURE_LAYOUT.indices("x", "y")].astype(np.float64)
+    valid = s.future_valid[:, 0]
+    world = np.where(valid[..., None], to_world_frame(gt, s.origin), np.nan)
+    e = len(s)
+    bools = pa.array(valid.reshape(-1))
+    offsets = pa.array(np.arange(0, valid.size + 1, valid.shape[1], dtype=np.int32))
+
+    def nullable(x: FloatArray) -> pa.Array:
+        return pa.array(x, mask=~np.isfinite(x))
+
+    return pa.table(
+        {
+            "sample_id": pa.array(np.arange(e, dtype=np.int64)),
+            "event_id": pa.array(s.event_id.astype(np.int64)),
+            "group": pa.array([COLLISION_GROUPS[g] for g in s.group], pa.string()),
+            "collision_time": nullable(s.collision_time),
+            "collision_rel_speed": nullable(s.collision_rel_speed),
+            "r_gt": pa.array(ground_truth_risk(s)),
+            "t": _list_column(np.broadcast_to(t, (e, len(t)))),
+            "x": _list_column(world[..., 0]),
+            "y": _list_column(world[..., 1]),
+            "valid": pa.ListArray.from_arrays(offsets, bools),
+        }
+    )
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_evaluation(
+    evaluation: Evaluation, out_dir: Path | str, command: str | None = None
+) -> dict[str, Any]:
+    """Write every file of the module docstring to `out_dir`; returns the metrics doc."""
+    from predictor.tables import write_tables
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = evaluation.metrics_doc(command)
+    _write_atomic(out / "metrics.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    pq.write_table(predictions_table(evaluation), out / "predictions.parquet")
+    pq.write_table(samples_table(evaluation), out / "samples.parquet")
+    write_tables(doc, out)
+    return doc
+
+
+def read_metrics(path: Path | str) -> dict[str, Any]:
+    """A `metrics.json` (or the folder holding it).
+
+    Raises:
+        ValueError: not readable, or not this format and version.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "metrics.json"
+    try:
+        doc = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"{p}: not a readable metrics.json ({err})") from err
+    if not isinstance(doc, dict) or doc.get("format") != METRICS_FORMAT:
+        raise ValueError(f"{p}: not a {METRICS_FORMAT} file")
+    if doc.get("version") != METRICS_VERSION:
+        raise ValueError(f"{p}: version {doc.get('version')!r}, this code reads {METRICS_VERSION}")
+    return doc
+
+
+def merge_metrics(docs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One doc with the models of several evaluations of the same samples.
+
+    Raises:
+        ValueError: the docs evaluated different data, splits or tasks, or share a label.
+    """
+    if not docs:
+        raise ValueError("merge_metrics: nothing to merge")
+    first = docs[0]
+    models: dict[str, Any] = {}
+    for doc in docs:
+        if doc["data"] != first["data"]:
+            raise ValueError(
+                f"metrics of {doc['data']['dir']} ({doc['data']['split']}) and of "
+                f"{first['data']['dir']} ({first['data']['split']}) are not the same samples"
+            )
+        for label, entry in doc["models"].items():
+            if label in models:
+                raise ValueError(f"model label {label!r} is in two metrics files")
+            models[label] = entry
+    return {**first, "command": None, "models": models}
