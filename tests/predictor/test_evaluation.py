@@ -1,0 +1,193 @@
+"""`predictor.evaluation` and `cosim evaluate` on a real run, with a real (tiny) checkpoint."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from predictor.evaluation import (
+    evaluate_models,
+    load_models,
+    merge_metrics,
+    parse_models,
+    read_metrics,
+    write_evaluation,
+)
+from predictor.features import COLLISION_GROUPS
+from predictor.tables import (
+    TABLE_III,
+    TABLE_IV,
+    build_table,
+    csv_text,
+    markdown,
+    tables_markdown,
+    write_tables,
+)
+from predictor.train import train
+from tests.conftest import run_cli
+
+
+@pytest.fixture(scope="module")
+def checkpoint(dataset_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A risk_aware checkpoint (4 endpoints x 3 risk levels) after one epoch on 4 events."""
+    out = tmp_path_factory.mktemp("eval_ckpt") / "ours"
+    train(dataset_dir, "risk_aware", "small", out, 1, 0, lr=1e-3, batch_size=4,
+          overrides={"n_end": 4, "dropout": 0.0})  # fmt: skip
+    return out
+
+
+@pytest.fixture(scope="module")
+def written(
+    dataset_dir: Path, checkpoint: Path, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, dict[str, Any]]:
+    models = load_models(parse_models(f"cv,{checkpoint}"))
+    evaluation = evaluate_models(dataset_dir, "train", models)
+    out = tmp_path_factory.mktemp("eval_out")
+    return out, write_evaluation(evaluation, out, "cosim evaluate ...")
+
+
+def test_metrics_json_holds_every_metric_per_model_and_group(
+    written: tuple[Path, dict[str, Any]],
+) -> None:
+    out, doc = written
+    assert read_metrics(out) == doc
+    assert doc["data"]["samples"] == 4 and sum(doc["data"]["groups"].values()) == 4
+    assert list(doc["models"]) == ["cv", "ours"]
+    groups = {*COLLISION_GROUPS, "all"}
+    for entry in doc["models"].values():
+        assert set(entry["classical"]) == {"k=6", "k=1"}
+        for k in ("k=6", "k=1"):
+            assert set(entry["classical"][k]) == groups
+        assert set(entry["tailored"]) == groups
+        assert "MR_coll_k6" in entry["tailored"]["all"]
+    ours = doc["models"]["ours"]
+    assert ours["model"] == "risk_aware" and ours["training"]["epochs_run"] == 1
+    assert [q["level"] for q in ours["risk_queries"]] == [300.0, 600.0, 999.0]
+    assert sum(q["modes"] for q in ours["risk_queries"]) == 4 * 6
+    assert "risk_queries" not in doc["models"]["cv"]
+    assert "APR_MSE_risk" in ours["tailored"]["all"]
+
+
+def test_the_parquet_files_recompute_the_numbers_without_the_project(
+    written: tuple[Path, dict[str, Any]],
+) -> None:
+    out, doc = written
+    pred = pq.read_table(out / "predictions.parquet").to_pylist()
+    samples = pq.read_table(out / "samples.parquet").to_pylist()
+    assert len(pred) == 4 * 1 + 4 * 6  # cv: one mode; ours: six
+    for label in ("cv", "ours"):
+        rows = [r for r in pred if r["model"] == label]
+        ade, fde, p_coll = [], [], []
+        for s in samples:
+            gt = np.array([s["x"], s["y"]]).T
+            modes = [r for r in rows if r["sample_id"] == s["sample_id"]]
+            assert sum(r["probability"] for r in modes) == pytest.approx(1.0)
+            assert [r["mode"] for r in modes] == list(range(len(modes)))
+            err = [np.hypot(*(np.array([r["x"], r["y"]]).T - gt).T) for r in modes]
+            ade.append(min(e.mean() for e in err))
+            fde.append(min(e[-1] for e in err))
+            p_coll.append(sum(r["probability"] for r in modes if r["contact"]))
+        classical = doc["models"][label]["classical"]["k=6"]["all"]
+        assert classical["minADE"] == pytest.approx(np.mean(ade))
+        assert classical["minFDE"] == pytest.approx(np.mean(fde))
+        assert doc["models"][label]["tailored"]["all"]["P_coll_all"] == pytest.approx(
+            np.mean(p_coll)
+        )
+    assert {s["group"] for s in samples} <= set(COLLISION_GROUPS)
+
+
+def test_tables_are_generated_from_metrics_json(written: tuple[Path, dict[str, Any]]) -> None:
+    _, doc = written
+    edited = json.loads(json.dumps(doc))
+    edited["models"]["cv"]["classical"]["k=6"]["non_collision"]["minADE"] = 0.01234
+    edited["models"]["ours"]["tailored"]["all"]["MR_coll_k6"] = 0.98765
+    text = tables_markdown(edited)
+    assert "**0.012**" in text  # the best minADE of its column, in bold
+    assert "| ours |" in text and "0.988" in text
+    rows = csv_text(build_table(edited, TABLE_IV)).splitlines()
+    assert rows[0].split(",")[-1] == "tailored.all.MR_coll_k6"
+    assert rows[2].startswith("ours,") and rows[2].endswith(",0.98765")
+    table = build_table(edited, TABLE_III, rows=[("CV", "cv"), ("absent", "nope")])
+    assert [name for name, _ in table.rows] == ["CV"]
+    assert markdown(table).count("\n") == 4  # two header rows, the rule, one model
+
+
+def test_written_tables_match_the_metrics(written: tuple[Path, dict[str, Any]]) -> None:
+    out, doc = written
+    assert (out / "tables.md").read_text() == tables_markdown(doc)
+    first = (out / "table_iii.csv").read_text()
+    write_tables(doc, out)
+    assert (out / "table_iii.csv").read_text() == first
+    for stem in ("table_iii", "table_iii_k1", "table_iv", "collision_probability", "table_viii"):
+        assert (out / f"{stem}.csv").is_file(), stem
+
+
+def test_merge_metrics(written: tuple[Path, dict[str, Any]]) -> None:
+    _, doc = written
+    cv = {**doc, "models": {"cv": doc["models"]["cv"]}}
+    ours = {**doc, "models": {"ours": doc["models"]["ours"]}}
+    assert list(merge_metrics([cv, ours])["models"]) == ["cv", "ours"]
+    with pytest.raises(ValueError, match="in two metrics files"):
+        merge_metrics([cv, cv])
+    other = {**ours, "data": {**doc["data"], "split": "test"}}
+    with pytest.raises(ValueError, match="not the same samples"):
+        merge_metrics([cv, other])
+
+
+def test_model_lists_that_do_not_resolve(checkpoint: Path, tmp_path: Path) -> None:
+    assert parse_models("cv, ca") == [("cv", "cv"), ("ca", "ca")]
+    assert parse_models(f"mine={checkpoint}")[0] == ("mine", str(checkpoint / "best.json"))
+    assert parse_models(str(checkpoint / "last"))[0][0] == "ours"
+    with pytest.raises(ValueError, match="unknown model 'kalman'"):
+        parse_models("cv,kalman")
+    with pytest.raises(ValueError, match="'mtr' is learned: give its checkpoint"):
+        parse_models("mtr")
+    with pytest.raises(ValueError, match="given twice"):
+        parse_models(f"cv,{checkpoint},{checkpoint}")
+    with pytest.raises(ValueError, match="no models"):
+        parse_models(" , ")
+    # The same weights, but the JSON says they were trained on another sample definition.
+    other = tmp_path / "other"
+    shutil.copytree(checkpoint, other)
+    doc = json.loads((other / "best.json").read_text())
+    doc["config"]["task"]["max_others"] = 16
+    (other / "best.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"different tasks \(max_others 32 vs 16\)"):
+        load_models(parse_models(f"{checkpoint},{other}"))
+
+
+def test_splits_that_cannot_be_evaluated(dataset_dir: Path) -> None:
+    models = load_models(parse_models("cv"))
+    with pytest.raises(ValueError, match="unknown split 'dev'"):
+        evaluate_models(dataset_dir, "dev", models)
+    with pytest.raises(ValueError, match="'holdout' split has no samples"):
+        evaluate_models(dataset_dir, "holdout", models)
+
+
+@pytest.mark.slow
+def test_the_evaluate_command(dataset_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    proc = run_cli(
+        "evaluate", "--data", str(dataset_dir), "--split", "train", "--models",
+        f"cv,ca,{checkpoint}", "--out", str(out),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "4 train samples" in proc.stdout and "| ours |" in proc.stdout
+    doc = read_metrics(out / "metrics.json")
+    assert list(doc["models"]) == ["cv", "ca", "ours"]
+    assert doc["command"].startswith("cosim evaluate --data")
+    for args, code, message in [
+        (("--models", "cv,kalman"), 2, "unknown model 'kalman'"),
+        (("--models", "cv", "--split", "dev"), 2, "unknown split 'dev'"),
+        (("--models", "cv", "--split", "holdout"), 1, "'holdout' split has no samples"),
+    ]:
+        proc = run_cli("evaluate", "--data", str(dataset_dir), "--out", str(out), *args)
+        assert proc.returncode == code, proc.stderr
+        err = proc.stderr.strip()
+        assert message in err and "Traceback" not in err and len(err.splitlines()) <= 2
