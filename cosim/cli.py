@@ -274,6 +274,23 @@ def dataset_command(
     )
 
 
+def _parse_overrides(items: list[str]) -> dict[str, object]:
+    """`KEY=VALUE` pairs, each value JSON (a bare word is a string)."""
+    import json
+
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            fail(f"--set {item!r}: expected KEY=VALUE", 2)
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[key.strip()] = value
+    return out
+
+
 @app.command("train")
 def train_command(
     data: Annotated[Path, typer.Option(help="Dataset folder (manifest.json) or a run folder.")],
@@ -288,16 +305,31 @@ def train_command(
     batch_size: Annotated[int, typer.Option(help="Samples per step.", min=1)] = 32,
     resume: Annotated[bool, typer.Option(help="Continue from OUT's last checkpoint.")] = False,
     threads: Annotated[int, typer.Option(help="CPU threads for torch.", min=1)] = 1,
+    overrides: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Override a model config field, KEY=VALUE in JSON (repeatable): "
+            "rse=false, risk_loss_weight=0.1, risk_levels=[300,999].",
+        ),
+    ] = None,
 ) -> None:
     """Train a trajectory predictor on recorded events (best and last checkpoints in --out)."""
     import torch
 
+    from predictor.config import ModelConfig, model_config
     from predictor.train import Progress as TrainProgress
     from predictor.train import train
 
     torch.set_num_threads(threads)
     if not data.exists():
         fail(f"{data}: no such dataset or run folder", 2)
+    fields = _parse_overrides(overrides or [])
+    try:
+        # from_dict checks each field's type (a replaced field is not checked).
+        ModelConfig.from_dict(model_config(model, config, **fields).to_dict())
+    except ValueError as err:
+        fail(f"--set: {err}", 2)
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -328,7 +360,7 @@ def train_command(
         try:
             result = train(
                 data, model, config, out, epochs, seed, lr=lr, batch_size=batch_size,
-                resume=resume, on_progress=progress,
+                resume=resume, overrides=fields, on_progress=progress,
             )  # fmt: skip
         except (ValueError, FileNotFoundError) as err:
             fail(str(err))

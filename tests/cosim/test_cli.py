@@ -125,11 +125,31 @@ def test_train_command_writes_checkpoints(tmp_path: Path) -> None:
     out = tmp_path / "model"
     proc = run_cli(
         "train", "--data", str(run_dir), "--out", str(out), "--model", "gru", "--epochs", "1",
-        "--batch-size", "4",
+        "--batch-size", "4", "--set", "rnn_hidden=32",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "best epoch 1" in proc.stdout
+    assert json.loads((out / "best.json").read_text())["config"]["rnn_hidden"] == 32
     for name in ("best.json", "best.safetensors", "last.json", "last.optimizer.safetensors"):
         assert (out / name).is_file(), name
     proc = run_cli("train", "--data", str(tmp_path / "nothing"), "--out", str(out))
     assert proc.returncode == 2 and "no such dataset" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("override", "problem"),
+    [
+        ("rse", "expected KEY=VALUE"),
+        ("rse=maybe", "ModelConfig.rse must be true or false, got 'maybe'"),
+        ("risk_levels=[300,1200]", "risk_levels must lie in [0, 999]"),
+        ("wings=2", "unexpected keyword argument 'wings'"),
+    ],
+)
+def test_train_overrides_are_checked_before_training(
+    tmp_path: Path, override: str, problem: str
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    proc = run_cli("train", "--data", str(run), "--out", str(tmp_path / "m"), "--set", override)
+    assert proc.returncode == 2 and problem in proc.stderr, proc.stderr
+    assert not (tmp_path / "m").exists()
