@@ -1,0 +1,510 @@
+"""The paper's experiments on our data: train with `cosim train`, score with `cosim evaluate`.
+
+Tables III and IV (CV, CA, LSTM, GRU, MTR, risk-aware with 3 and with 4 risk queries),
+Table V (MTR, + RSE, + ERQ, + APR), Table VI (N_risk 2 to 6), Table VII (risk loss weight
+1 / 0.3 / 0.1 / 0.03), Table VIII (crash rate and max risk per risk query level), and the
+same models on a network held out from training. Resumable: a finished training (its
+`last.json` at the last epoch) and an evaluation newer than its checkpoint are skipped; an
+interrupted training resumes. `report` writes `docs/results.md` from the `metrics.json`
+files alone.
+
+    python -m tools.experiments run --data runs/ds6k --out runs/experiments
+    python -m tools.experiments run --data runs/ds6k --out runs/experiments --only cv,ca,mtr
+    python -m tools.experiments run ... --checkpoint mtr=/elsewhere/mtr   # use, don't train
+    python -m tools.experiments report --out runs/experiments --report docs/results.md
+    python -m tools.experiments list
+
+On a GPU: `--config paper` (and the paper's `--lr 1e-4 --epochs 200 --batch-size 64`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from predictor.evaluation import merge_metrics, read_metrics
+from predictor.features import COLLISION_GROUPS
+from predictor.tables import (
+    COLLISION_PROBABILITY,
+    TABLE_III,
+    TABLE_III_K1,
+    TABLE_IV,
+    TABLE_V,
+    TABLE_VI,
+    Column,
+    Table,
+    build_table,
+    group_counts,
+    markdown,
+    risk_levels_note,
+    risk_query_table,
+)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One model to train (or a physics model to evaluate).
+
+    Attributes:
+        name: its folder and its label in `metrics.json`.
+        model: `cosim train --model` (or `cv`, `ca`).
+        title: its row in the tables.
+        overrides: `cosim train --set` fields.
+    """
+
+    name: str
+    model: str
+    title: str
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def learned(self) -> bool:
+        """Whether it is trained (not a physics model)."""
+        return self.model not in ("cv", "ca")
+
+
+EXPERIMENTS: tuple[Experiment, ...] = (
+    Experiment("cv", "cv", "CV"),
+    Experiment("ca", "ca", "CA"),
+    Experiment("lstm", "lstm", "LSTM"),
+    Experiment("gru", "gru", "GRU"),
+    Experiment("mtr", "mtr", "MTR"),
+    Experiment("risk_aware", "risk_aware", "Ours-3rq"),
+    Experiment("risk_aware_4rq", "risk_aware_4rq", "Ours-4rq"),
+    # Table V: MTR (64 endpoint queries), + RSE, + ERQ (16 endpoints x 3 risk levels), + APR
+    # (= Ours-3rq; the paper's last row is its Ours-4rq).
+    Experiment("mtr_rse", "mtr", "MTR + RSE", {"rse": True}),
+    Experiment("mtr_rse_erq", "risk_aware", "MTR + RSE + ERQ", {"apr": False}),
+    # Table VI: the paper gives the levels of N_risk = 3 and 4 only; these are ours, from
+    # 300 to 999 like theirs.
+    Experiment("nrisk2", "risk_aware", "2", {"risk_levels": [300, 999]}),
+    Experiment("nrisk5", "risk_aware", "5", {"risk_levels": [300, 450, 600, 750, 999]}),
+    Experiment("nrisk6", "risk_aware", "6", {"risk_levels": [300, 420, 540, 660, 780, 999]}),
+    # Table VII: the risk loss weight (0.3 is the default, Ours-3rq).
+    Experiment("wrisk1", "risk_aware", "1", {"risk_loss_weight": 1.0}),
+    Experiment("wrisk0.1", "risk_aware", "0.1", {"risk_loss_weight": 0.1}),
+    Experiment("wrisk0.03", "risk_aware", "0.03", {"risk_loss_weight": 0.03}),
+)
+BY_NAME = {e.name: e for e in EXPERIMENTS}
+MAIN = ("cv", "ca", "lstm", "gru", "mtr", "risk_aware", "risk_aware_4rq")
+"""The models of Tables III and IV, also evaluated on the held-out network."""
+
+TABLE_ROWS: Mapping[str, tuple[str, list[tuple[str, str]]]] = {
+    "v": (
+        "Components",
+        [
+            ("MTR", "mtr"),
+            ("+ RSE", "mtr_rse"),
+            ("+ RSE + ERQ", "mtr_rse_erq"),
+            ("+ RSE + ERQ + APR", "risk_aware"),
+        ],
+    ),
+    "vi": (
+        "Query Number",
+        [
+            ("2", "nrisk2"),
+            ("3", "risk_aware"),
+            ("4", "risk_aware_4rq"),
+            ("5", "nrisk5"),
+            ("6", "nrisk6"),
+        ],
+    ),
+    "vii": (
+        "Risk Weight",
+        [("1", "wrisk1"), ("0.3", "risk_aware"), ("0.1", "wrisk0.1"), ("0.03", "wrisk0.03")],
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What `run` was asked for."""
+
+    data: Path
+    out: Path
+    config: str
+    epochs: int
+    lr: float
+    batch_size: int
+    seed: int
+    cache: Path | None
+    holdout_data: Path | None
+    holdout_split: str
+    checkpoints: Mapping[str, Path]
+
+
+def cosim(*args: str) -> list[str]:
+    """The `cosim` command line of this interpreter."""
+    return [sys.executable, "-m", "cosim", *args]
+
+
+def shown(command: Sequence[str]) -> str:
+    """A command as a user types it (`cosim ...`)."""
+    words = list(command)
+    if words[:3] == [sys.executable, "-m", "cosim"]:
+        words = ["cosim", *words[3:]]
+    return shlex.join(words)
+
+
+def train_dir(s: Settings, e: Experiment) -> Path:
+    """Where `e` is (or was) trained."""
+    return s.checkpoints.get(e.name, s.out / "train" / e.name)
+
+
+def training_done(folder: Path, epochs: int) -> bool:
+    """A training folder whose `last.json` reached `epochs` epochs."""
+    last = folder / "last.json"
+    if not (last.is_file() and (folder / "best.json").is_file()):
+        return False
+    meta = json.loads(last.read_text()).get("meta", {})
+    return int(meta.get("epoch", -1)) + 1 >= epochs
+
+
+def train_command(s: Settings, e: Experiment) -> list[str]:
+    """The `cosim train` of experiment `e` (resuming what is there)."""
+    args = [
+        "train", "--data", str(s.data), "--out", str(train_dir(s, e)), "--model", e.model,
+        "--config", s.config, "--epochs", str(s.epochs), "--lr", f"{s.lr:g}",
+        "--batch-size", str(s.batch_size), "--seed", str(s.seed), "--resume",
+    ]  # fmt: skip
+    for key, value in e.overrides.items():
+        args += ["--set", f"{key}={json.dumps(value, separators=(',', ':'))}"]
+    return cosim(*args)
+
+
+def evaluate_command(s: Settings, e: Experiment, data: Path, split: str, out: Path) -> list[str]:
+    """The `cosim evaluate` of `e` alone on `split` of `data`."""
+    source = e.model if not e.learned else f"{e.name}={train_dir(s, e)}"
+    args = ["evaluate", "--data", str(data), "--split", split, "--models", source]
+    args += ["--out", str(out)]
+    if s.cache is not None:
+        args += ["--cache", str(s.cache)]
+    return cosim(*args)
+
+
+def up_to_date(metrics: Path, checkpoint: Path | None) -> bool:
+    """An evaluation that exists and is newer than its checkpoint."""
+    if not metrics.is_file():
+        return False
+    return checkpoint is None or metrics.stat().st_mtime >= checkpoint.stat().st_mtime
+
+
+def has_split(data: Path, split: str) -> bool:
+    """Whether `data`'s manifest lists events in `split` (a run folder has no holdout)."""
+    manifest = data / "manifest.json"
+    if not manifest.is_file():
+        return split != "holdout"
+    return bool(json.loads(manifest.read_text()).get("split", {}).get(split))
+
+
+def execute(command: list[str], log: Path) -> None:
+    """Run a command, its output to the terminal and appended to `log`; stop on failure."""
+    print(f"$ {shown(command)}", flush=True)
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as f:
+        f.write(f"$ {shown(command)}\n")
+    started = time.perf_counter()
+    done = subprocess.run(command, check=False, stderr=subprocess.STDOUT, stdout=subprocess.PIPE)
+    text = done.stdout.decode(errors="replace")
+    with log.open("a") as f:
+        f.write(text + f"# exit {done.returncode} after {time.perf_counter() - started:.0f} s\n")
+    print(text[-2000:], flush=True)
+    if done.returncode != 0:
+        raise SystemExit(f"failed ({done.returncode}): {shown(command)}; see {log}")
+
+
+def run(s: Settings, names: Sequence[str]) -> None:
+    """Train and evaluate the experiments `names`, skipping what is done."""
+    log = s.out / "commands.log"
+    for name in names:
+        e = BY_NAME[name]
+        checkpoint = None
+        if e.learned:
+            folder = train_dir(s, e)
+            if name in s.checkpoints:
+                print(f"{name}: using {folder}", flush=True)
+            elif training_done(folder, s.epochs):
+                print(f"{name}: trained ({folder})", flush=True)
+            else:
+                execute(train_command(s, e), log)
+            checkpoint = folder / "best.json"
+        targets = [(s.data, "test", s.out / "eval" / name)]
+        holdout = s.holdout_data or s.data
+        if name in MAIN and has_split(holdout, s.holdout_split):
+            targets.append((holdout, s.holdout_split, s.out / "eval_holdout" / name))
+        for data, split, out in targets:
+            if up_to_date(out / "metrics.json", checkpoint):
+                print(f"{name}: evaluated on {split} ({out})", flush=True)
+                continue
+            execute(evaluate_command(s, e, data, split, out), log)
+
+
+# ---------------------------------------------------------------- the report
+
+
+def merged(folder: Path) -> dict[str, Any] | None:
+    """Every `metrics.json` under `folder/*/`, merged (None if there is none)."""
+    docs = [read_metrics(p) for p in sorted(folder.glob("*/metrics.json"))]
+    return merge_metrics(docs) if docs else None
+
+
+def titled(doc: Mapping[str, Any], names: Sequence[str]) -> list[tuple[str, str]]:
+    """(title, label) rows of the experiments `names` that the doc holds."""
+    return [(BY_NAME[n].title if n in BY_NAME else n, n) for n in names if n in doc["models"]]
+
+
+def _section(caption: str, table: Table, note: str = "") -> str:
+    if not table.rows:
+        return f"### {caption}\n\nNot run yet.\n"
+    return f"### {caption}\n\n{markdown(table)}" + (f"\n{note}\n" if note else "")
+
+
+def relative_changes(
+    doc: Mapping[str, Any], ours: str, baseline: str, columns: Sequence[Column]
+) -> list[tuple[Column, float, float]]:
+    """Per column (ours, baseline) where both exist."""
+    table = build_table(doc, columns, rows=[("o", ours), ("b", baseline)])
+    if len(table.rows) < 2:
+        return []
+    pairs = zip(table.columns, table.rows[0][1], table.rows[1][1], strict=True)
+    return [(c, a, b) for c, a, b in pairs if a is not None and b is not None]
+
+
+def comparison(doc: Mapping[str, Any], ours: str, baseline: str) -> str:
+    """The generated reading: wins of `ours` over `baseline` per table, mean changes."""
+    lines = []
+    for name, columns in (("classical (Table III)", TABLE_III), ("tailored (Table IV)", TABLE_IV)):
+        pairs = relative_changes(doc, ours, baseline, columns)
+        if not pairs:
+            return ""
+        wins = [c for c, a, b in pairs if (a < b if c.better == "low" else a > b)]
+        ties = [c for c, a, b in pairs if a == b]
+        losses = [c for c, _, _ in pairs if c not in wins and c not in ties]
+        lines.append(
+            f"- {name}: {ours} is better on {len(wins)} of {len(pairs)} metrics"
+            + (f", equal on {len(ties)}" if ties else "")
+            + f"; worse on: {', '.join(f'{c.group} {c.name}' for c in losses) or 'none'}."
+        )
+    for metric in ("minADE", "minFDE"):
+        changes = []
+        for g in COLLISION_GROUPS:
+            col = Column(g, metric, ("classical", "k=6", g, metric))
+            pairs = relative_changes(doc, ours, baseline, [col])
+            if pairs and pairs[0][2] > 0:
+                changes.append((g, 100.0 * (pairs[0][1] - pairs[0][2]) / pairs[0][2]))
+        if changes:
+            mean = sum(c for _, c in changes) / len(changes)
+            per = ", ".join(f"{g} {c:+.1f}%" for g, c in changes)
+            lines.append(
+                f"- {metric} (k = 6) of {ours} against {baseline}: {mean:+.1f}% on average "
+                f"over the groups ({per}); the paper's goal is about -10%."
+            )
+    return "\n".join(lines)
+
+
+def dataset_section(data: Path) -> str:
+    """Nets, events per split, seed and the command that regenerates the dataset."""
+    manifest = data / "manifest.json"
+    if not manifest.is_file():
+        return f"`{data}` (a run folder, split 80/10/10 by event hash).\n"
+    m = json.loads(manifest.read_text())
+    shards = m["shards"]
+    per_net: dict[str, int] = {}
+    for sh in shards:
+        per_net[sh["net"]] = per_net.get(sh["net"], 0) + int(sh["events"])
+    per_shard = max(int(sh["events"]) for sh in shards)
+    targets = shards[0].get("targets", 8)
+    command = [
+        "cosim", "dataset", "--out", str(data), "--events", str(m["events"]),
+        "--nets", ",".join(m["nets"]), "--seed", str(m["seed"]),
+        "--events-per-shard", str(per_shard), "--targets", str(targets),
+    ]  # fmt: skip
+    if m.get("holdout_net"):
+        command += ["--holdout-net", m["holdout_net"]]
+    splits = ", ".join(f"{k} {len(v)}" for k, v in m["split"].items())
+    nets = ", ".join(f"{n} {c}" for n, c in per_net.items())
+    return (
+        f"`{data}`: {m['events']} events in {len(shards)} shards (events per net: {nets}); "
+        f"split {splits}; seed {m['seed']}; held-out net: {m.get('holdout_net') or 'none'}.\n"
+        f"Regenerate with\n\n```\n{shlex.join(command)}\n```\n"
+    )
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
+
+
+def training_section(doc: Mapping[str, Any]) -> str:
+    """Per learned model: epochs, best epoch, training time, checkpoint, its command args."""
+    lines = ["| model | epochs | best epoch | val minFDE | training time | checkpoint |"]
+    lines.append("|---|---|---|---|---|---|")
+    for label, entry in doc["models"].items():
+        t = entry.get("training")
+        if not t:
+            continue
+        best = t.get("best_epoch")
+        lines.append(
+            f"| {label} | {t['epochs_run']} | {'-' if best is None else best + 1} | "
+            f"{t['best_val_minFDE']:.2f} | {_duration(t['seconds'])} | `{entry['source']}` |"
+        )
+    return "\n".join(lines) + "\n" if len(lines) > 2 else "No learned model evaluated yet.\n"
+
+
+READING_START = "<!-- reading: kept when the report is regenerated -->"
+READING_END = "<!-- /reading -->"
+
+
+def report(out: Path, path: Path, data: Path | None, command: str) -> str:
+    """`docs/results.md` from `out/eval*/*/metrics.json`; keeps its hand-written reading."""
+    doc = merged(out / "eval")
+    if doc is None:
+        raise SystemExit(f"{out / 'eval'}: no metrics.json yet; run the experiments first")
+    data = data or Path(doc["data"]["dir"])
+    kept = "Not written yet.\n"
+    if path.is_file() and READING_START in path.read_text():
+        old = path.read_text()
+        kept = old.split(READING_START, 1)[1].split(READING_END, 1)[0].strip("\n") + "\n"
+    main = titled(doc, MAIN)
+    viii = risk_query_table(doc, ["risk_aware", "risk_aware_4rq"])
+    parts = [
+        "# Results: the paper's tables on our data\n",
+        "Generated by `tools/experiments.py report` from the `metrics.json` files of "
+        "`cosim evaluate` (the numbers are never typed); the reading between the markers is "
+        "written by hand and kept when the report is regenerated.\n",
+        f"Report command: `{command}`\n",
+        "## Dataset\n",
+        dataset_section(data),
+        f"Evaluated on the `{doc['data']['split']}` split: {doc['data']['samples']} samples "
+        f"({group_counts(doc)}), one per event at the hazard onset.\n",
+        "## Training\n",
+        training_section(doc),
+        "Commands: see `commands.log` in the experiments folder; each model was trained by "
+        "`cosim train` and scored alone by `cosim evaluate --split test --models "
+        "NAME=FOLDER`.\n",
+        "## Reading\n",
+        READING_START,
+        kept.rstrip("\n"),
+        READING_END,
+        "",
+        "Generated comparison (risk_aware = Ours-3rq against MTR):\n",
+        comparison(doc, "risk_aware", "mtr") or "Needs both models.",
+        "",
+        "## Tables\n",
+        _section("Table III: classical metrics, k = 6", build_table(doc, TABLE_III, main)),
+        _section("Table III at k = 1", build_table(doc, TABLE_III_K1, main)),
+        _section("Table IV: tailored safety-critical metrics", build_table(doc, TABLE_IV, main)),
+        _section(
+            "Estimated collision probability (Section VI.B)",
+            build_table(doc, COLLISION_PROBABILITY, main),
+        ),
+    ]
+    for key, caption, columns in (
+        ("v", "Table V: the risk-aware components added to MTR", TABLE_V),
+        ("vi", "Table VI: the number of risk intention queries", TABLE_VI),
+        ("vii", "Table VII: the weight of the risk loss", TABLE_VI),
+    ):
+        title, rows = TABLE_ROWS[key]
+        table = build_table(doc, columns, rows=rows, title=title)
+        parts.append(_section(caption, table if len(table.rows) > 1 else Table(title, [], [])))
+    parts.append(
+        _section(
+            "Table VIII: modes by risk query level",
+            viii,
+            f"Levels: {risk_levels_note(doc, viii)}." if viii.rows else "",
+        )
+    )
+    holdout = merged(out / "eval_holdout")
+    parts.append("## A network held out from training\n")
+    if holdout is None:
+        parts.append(
+            "Not run: the dataset has no held-out network. Generate one with "
+            "`cosim dataset ... --holdout-net NET`, train on it, and rerun.\n"
+        )
+    else:
+        parts.append(
+            f"`{holdout['data']['dir']}`, split `{holdout['data']['split']}`: "
+            f"{holdout['data']['samples']} samples ({group_counts(holdout)}).\n"
+        )
+        rows = titled(holdout, MAIN)
+        for caption, columns in (("Table III", TABLE_III), ("Table IV", TABLE_IV)):
+            table = build_table(holdout, columns, rows)
+            parts.append(_section(f"{caption} on the held-out network", table))
+    figures = sorted(Path("docs/figures").glob("*.png")) if path.parent == Path("docs") else []
+    if figures:
+        parts.append("## Pictures\n")
+        parts += [f"![{f.stem}](figures/{f.name})\n" for f in figures]
+    text = "\n".join(parts)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return text
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="what", required=True)
+    go = sub.add_parser("run", help="train and evaluate (resumable)")
+    go.add_argument("--data", type=Path, required=True)
+    go.add_argument("--out", type=Path, default=Path("runs/experiments"))
+    go.add_argument("--config", default="small")
+    go.add_argument("--epochs", type=int, default=10)
+    go.add_argument("--lr", type=float, default=1e-3, help="1e-3 on a CPU; the paper's 1e-4")
+    go.add_argument("--batch-size", type=int, default=32)
+    go.add_argument("--seed", type=int, default=0)
+    go.add_argument("--cache", type=Path, help="sample cache (default: beside the data)")
+    go.add_argument("--only", help="comma-separated experiment names (default: all)")
+    go.add_argument("--holdout-data", type=Path, help="data of the held-out net (default --data)")
+    go.add_argument("--holdout-split", default="holdout")
+    go.add_argument(
+        "--checkpoint", action="append", default=[], metavar="NAME=FOLDER",
+        help="use this training folder for NAME instead of training it",
+    )  # fmt: skip
+    go.add_argument("--dry-run", action="store_true", help="print the commands only")
+    rep = sub.add_parser("report", help="write the results page from the metrics files")
+    rep.add_argument("--out", type=Path, default=Path("runs/experiments"))
+    rep.add_argument("--report", type=Path, default=Path("docs/results.md"))
+    rep.add_argument("--data", type=Path, help="the dataset (default: the one evaluated)")
+    sub.add_parser("list", help="the experiments")
+    args = parser.parse_args()
+    if args.what == "list":
+        for e in EXPERIMENTS:
+            print(f"{e.name:<16} {e.model:<16} {e.title:<18} {dict(e.overrides) or ''}")
+        return
+    if args.what == "report":
+        report(args.out, args.report, args.data, shown(["cosim", *sys.argv[1:]]).replace(
+            "cosim", "python -m tools.experiments", 1))  # fmt: skip
+        print(f"-> {args.report}")
+        return
+    names = [n.strip() for n in (args.only or ",".join(BY_NAME)).split(",") if n.strip()]
+    unknown = [n for n in names if n not in BY_NAME]
+    if unknown:
+        raise SystemExit(f"unknown experiment(s) {', '.join(unknown)}; see `list`")
+    checkpoints: dict[str, Path] = {}
+    for item in args.checkpoint:
+        name, _, folder = item.partition("=")
+        if name not in BY_NAME or not folder:
+            raise SystemExit(f"--checkpoint {item!r}: expected NAME=FOLDER with a known NAME")
+        checkpoints[name] = Path(folder)
+    s = Settings(
+        args.data, args.out, args.config, args.epochs, args.lr, args.batch_size, args.seed,
+        args.cache, args.holdout_data, args.holdout_split, checkpoints,
+    )  # fmt: skip
+    if args.dry_run:
+        for name in names:
+            e = BY_NAME[name]
+            if e.learned and name not in checkpoints:
+                print(shown(train_command(s, e)))
+            print(shown(evaluate_command(s, e, s.data, "test", s.out / "eval" / name)))
+        return
+    run(s, names)
+
+
+if __name__ == "__main__":
+    main()
