@@ -320,22 +320,24 @@ def dataset_section(data: Path) -> str:
     per_net: dict[str, int] = {}
     for sh in shards:
         per_net[sh["net"]] = per_net.get(sh["net"], 0) + int(sh["events"])
-    per_shard = max(int(sh["events"]) for sh in shards)
-    targets = shards[0].get("targets", 8)
+    splits = ", ".join(f"{k} {len(v)}" for k, v in m["split"].items())
+    nets = ", ".join(f"{n} {c}" for n, c in per_net.items())
+    text = (
+        f"`{data}`: {sum(per_net.values())} events in {len(shards)} shards (events per net: "
+        f"{nets}); split {splits}; seed {m.get('seed', '?')}; held-out net: "
+        f"{m.get('holdout_net') or 'none'}.\n"
+    )
+    if "nets" not in m or "events" not in m:
+        return text + "(The manifest was not written by `cosim dataset`.)\n"
     command = [
         "cosim", "dataset", "--out", str(data), "--events", str(m["events"]),
         "--nets", ",".join(m["nets"]), "--seed", str(m["seed"]),
-        "--events-per-shard", str(per_shard), "--targets", str(targets),
+        "--events-per-shard", str(max(int(sh["events"]) for sh in shards)),
+        "--targets", str(shards[0].get("targets", 8)),
     ]  # fmt: skip
     if m.get("holdout_net"):
         command += ["--holdout-net", m["holdout_net"]]
-    splits = ", ".join(f"{k} {len(v)}" for k, v in m["split"].items())
-    nets = ", ".join(f"{n} {c}" for n, c in per_net.items())
-    return (
-        f"`{data}`: {m['events']} events in {len(shards)} shards (events per net: {nets}); "
-        f"split {splits}; seed {m['seed']}; held-out net: {m.get('holdout_net') or 'none'}.\n"
-        f"Regenerate with\n\n```\n{shlex.join(command)}\n```\n"
-    )
+    return text + f"Regenerate with\n\n```\n{shlex.join(command)}\n```\n"
 
 
 def _duration(seconds: float) -> str:

@@ -191,3 +191,31 @@ def test_the_evaluate_command(dataset_dir: Path, checkpoint: Path, tmp_path: Pat
         assert proc.returncode == code, proc.stderr
         err = proc.stderr.strip()
         assert message in err and "Traceback" not in err and len(err.splitlines()) <= 2
+
+
+def test_the_results_report_is_generated_from_the_metrics_files(
+    written: tuple[Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    from tools.experiments import READING_END, READING_START, report
+
+    _, doc = written
+    ours = doc["models"]["ours"]
+    # An "mtr" whose minADE is twice ours in every group and whose MR_coll k=6 is better.
+    mtr = json.loads(json.dumps(ours))
+    for g, m in mtr["classical"]["k=6"].items():
+        if m["minADE"] is not None:
+            m["minADE"] = 2.0 * ours["classical"]["k=6"][g]["minADE"]
+    for label, entry in (("cv", doc["models"]["cv"]), ("risk_aware", ours), ("mtr", mtr)):
+        folder = tmp_path / "exp" / "eval" / label
+        folder.mkdir(parents=True)
+        (folder / "metrics.json").write_text(json.dumps({**doc, "models": {label: entry}}))
+    page = tmp_path / "results.md"
+    text = report(tmp_path / "exp", page, None, "python -m tools.experiments report")
+    assert "| Ours-3rq |" in text and "| MTR |" in text and "| CV |" in text
+    assert "minADE (k = 6) of risk_aware against mtr: -50.0% on average" in text
+    assert "Not run yet." in text  # Table VII: no weights trained
+    assert "held-out network" in text and "Not run" in text
+    # The hand-written reading survives a regeneration; the tables follow the metrics.
+    page.write_text(text.replace("Not written yet.", "Ours wins, narrowly."))
+    again = report(tmp_path / "exp", page, None, "python -m tools.experiments report")
+    assert again.split(READING_START)[1].split(READING_END)[0].strip() == "Ours wins, narrowly."
