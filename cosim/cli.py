@@ -274,6 +274,23 @@ def dataset_command(
     )
 
 
+def _parse_overrides(items: list[str]) -> dict[str, object]:
+    """`KEY=VALUE` pairs, each value JSON (a bare word is a string)."""
+    import json
+
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            fail(f"--set {item!r}: expected KEY=VALUE", 2)
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[key.strip()] = value
+    return out
+
+
 @app.command("train")
 def train_command(
     data: Annotated[Path, typer.Option(help="Dataset folder (manifest.json) or a run folder.")],
@@ -295,10 +312,19 @@ def train_command(
             "comma-separated (e.g. 20,40); validation stays at the onset."
         ),
     ] = "",
+    overrides: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Override a model config field, KEY=VALUE in JSON (repeatable): "
+            "rse=false, risk_loss_weight=0.1, risk_levels=[300,999].",
+        ),
+    ] = None,
 ) -> None:
     """Train a trajectory predictor on recorded events (best and last checkpoints in --out)."""
     import torch
 
+    from predictor.config import ModelConfig, model_config
     from predictor.train import Progress as TrainProgress
     from predictor.train import train
 
@@ -309,6 +335,12 @@ def train_command(
         fail(f"--before-onset {before_onset!r}: expected comma-separated frame counts", 2)
     if not data.exists():
         fail(f"{data}: no such dataset or run folder", 2)
+    fields = _parse_overrides(overrides or [])
+    try:
+        # from_dict checks each field's type (a replaced field is not checked).
+        ModelConfig.from_dict(model_config(model, config, **fields).to_dict())
+    except ValueError as err:
+        fail(f"--set: {err}", 2)
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -339,12 +371,84 @@ def train_command(
         try:
             result = train(
                 data, model, config, out, epochs, seed, lr=lr, batch_size=batch_size,
-                resume=resume, before_onset=extra, on_progress=progress,
+                resume=resume, overrides=fields, before_onset=extra, on_progress=progress,
             )  # fmt: skip
         except (ValueError, FileNotFoundError) as err:
             fail(str(err))
     console.print(
         f"best epoch {result.best_epoch + 1}: val {result.best_metric:.2f} -> {result.best}",
+        highlight=False,
+    )
+
+
+@app.command("evaluate")
+def evaluate_command(
+    data: Annotated[Path, typer.Option(help="Dataset folder (manifest.json) or a run folder.")],
+    models: Annotated[
+        str,
+        typer.Option(
+            help="Comma-separated: cv, ca, checkpoints (JSON, stem or training folder), "
+            "optionally LABEL=PATH."
+        ),
+    ],
+    out: Annotated[Path, typer.Option(help="Where metrics.json, the tables and Parquet go.")],
+    split: Annotated[str, typer.Option(help="train, val, test or holdout.")] = "test",
+    batch_size: Annotated[int, typer.Option(help="Samples per prediction batch.", min=1)] = 64,
+    cache: Annotated[
+        Path | None, typer.Option(help="Sample cache folder [default: DATA/.predictor_cache].")
+    ] = None,
+    threads: Annotated[int, typer.Option(help="CPU threads for torch.", min=1)] = 1,
+) -> None:
+    """Evaluate models on one split: the paper's classical and safety-critical metrics.
+
+    Writes metrics.json (every metric, per model, per collision group, k = 1 and 6),
+    tables.md and CSVs laid out as the paper's Tables III, IV and VIII and the collision
+    probability, predictions.parquet and samples.parquet.
+    """
+    import shlex
+    import sys
+
+    import torch
+
+    from predictor.evaluation import evaluate_models, load_models, parse_models, write_evaluation
+    from predictor.samples import SPLITS
+    from predictor.tables import SUMMARY, build_table, group_counts, markdown
+
+    torch.set_num_threads(threads)
+    if split not in SPLITS:
+        fail(f"unknown split {split!r}; known: {', '.join(SPLITS)}", 2)
+    if not data.exists():
+        fail(f"{data}: no such dataset or run folder", 2)
+    try:
+        sources = load_models(parse_models(models))
+    except ValueError as err:
+        fail(str(err), 2)
+    columns = (
+        TextColumn("[bold]evaluate"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TextColumn("{task.fields[what]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as bar:
+        task = bar.add_task("evaluate", total=None, what="loading samples")
+
+        def progress(what: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, what=what)
+
+        try:
+            evaluation = evaluate_models(
+                data, split, sources, cache if cache is not None else True, batch_size,
+                on_progress=progress,
+            )  # fmt: skip
+        except ValueError as err:
+            fail(str(err))
+    command = shlex.join(["cosim", *sys.argv[1:]])
+    doc = write_evaluation(evaluation, out, command)
+    console.print(
+        markdown(build_table(doc, SUMMARY)) + "\n"
+        f"{len(evaluation.samples)} {split} samples ({group_counts(doc)}), "
+        f"{len(sources)} models -> {out}/metrics.json, tables.md",
         highlight=False,
     )
 
