@@ -27,14 +27,15 @@ def machine() -> str:
     )
 
 
-def write_section(name: str, title: str, command: str, body: str) -> None:
-    """Replace (or append) the section `name` of docs/benchmarks.md.
+def write_section(name: str, title: str, command: str, body: str, doc: Path = DOC) -> None:
+    """Replace (or append) the section `name` of `doc` (default docs/benchmarks.md).
 
     Args:
         name: stable key of the section, e.g. `risk`.
         title: heading shown in the document.
         command: the exact command that regenerates the section.
         body: markdown with the figures.
+        doc: the markdown file (created with the benchmarks header if missing).
     """
     today = dt.date.today().isoformat()
     section = (
@@ -42,10 +43,10 @@ def write_section(name: str, title: str, command: str, body: str) -> None:
         f"Command: `{command}`  \nMachine: {machine()}  \nDate: {today}\n\n"
         f"{body.strip()}\n<!-- /bench:{name} -->\n"
     )
-    text = DOC.read_text() if DOC.exists() else HEADER
+    text = doc.read_text() if doc.exists() else HEADER
     pattern = re.compile(
         rf"<!-- bench:{re.escape(name)} -->.*?<!-- /bench:{re.escape(name)} -->\n", re.S
     )
     text = pattern.sub(lambda _: section, text) if pattern.search(text) else text + "\n" + section
-    DOC.parent.mkdir(parents=True, exist_ok=True)
-    DOC.write_text(text)
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(text)
