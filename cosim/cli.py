@@ -236,7 +236,8 @@ def dataset_command(
 ) -> None:
     """Generate a dataset: hazard runs in parallel processes, one shard each, a manifest.
 
-    Rerun with the same arguments to finish an interrupted dataset: complete shards are kept.
+    Rerun with the same arguments to finish an interrupted (even SIGKILLed) dataset: complete
+    shards whose files match their checksums are kept, the others are simulated again.
     """
     from cosim.dataset import build
 
@@ -261,8 +262,9 @@ def dataset_command(
 
         try:
             manifest = build(
-                out, names, events, workers, seed, events_per_shard, holdout_net, progress, targets
-            )
+                out, names, events, workers, seed, events_per_shard, holdout_net, progress,
+                targets, notice=lambda line: bar.console.print(line, highlight=False),
+            )  # fmt: skip
         except RuntimeError as err:
             fail(str(err))
     split, shards = manifest["split"], manifest["shards"]
@@ -340,6 +342,9 @@ def train_command(
 
 def main() -> None:
     """Entry point for `python -m cosim`."""
+    from cosim.dataset import die_with_parent
+
+    die_with_parent()  # a shard process of `cosim dataset`: do not outlive it
     app(prog_name="cosim")
 
 

@@ -6,6 +6,13 @@ into place when complete. The plan of shards (network, seed, first event id, eve
 pure function of the arguments, so the same arguments give the same dataset whatever the worker
 count, and a rerun skips the shards that are complete. `manifest.json` is written last.
 
+Killed at any moment (SIGKILL included) and rerun with the same arguments, it finishes the same
+dataset: before the rename, `checksums.json` (sha256 of every file of the shard) is written
+inside the shard, and a rerun verifies every complete shard against it, redoing one whose files
+no longer match. The shard processes die with the parent (Linux `PR_SET_PDEATHSIG`), so a killed
+build leaves no run writing behind it; a lock (`.lock`) keeps a second build out of the folder
+while one runs, and a rerun removes what a killed one left (hidden temporary folders and files).
+
 Manifest (`DATASET_VERSION` 1):
 
     {"version": 1, "nets": [...], "events": N, "seed": S, "holdout_net": null | name,
@@ -20,15 +27,19 @@ not depend on shard boundaries; with `holdout_net` every event of that network g
 
 from __future__ import annotations
 
+import ctypes
+import fcntl
 import hashlib
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -38,6 +49,10 @@ from cosim.schema import write_text_atomic
 
 DATASET_VERSION = 1
 SHARD_FILES = ("events.parquet", "tracks.parquet", "lanes.parquet", "run.json")
+CHECKSUMS = "checksums.json"
+"""Inside each shard: `{file name: sha256}` of its `SHARD_FILES`, written before the rename."""
+PARENT_ENV = "COSIM_DIE_WITH_PARENT"
+"""Set to the parent's pid for a shard process: it asks the kernel to kill it with the parent."""
 EVENT_ID_STRIDE = 1_000_000
 """Shard i numbers its events from i * EVENT_ID_STRIDE: unique across the dataset."""
 
@@ -99,17 +114,53 @@ def split_of(event_id: int) -> str:
     return "train" if u < 0.8 else "val" if u < 0.9 else "test"
 
 
-def shard_complete(folder: Path) -> bool:
-    """A shard folder is complete when every file is there and its run finished its events."""
-    if not all((folder / name).is_file() for name in SHARD_FILES):
-        return False
+class DatasetError(RuntimeError):
+    """A dataset that cannot be built: a failed shard, a folder in use; the message says which."""
+
+
+def shard_problem(folder: Path) -> str | None:
+    """Why a shard folder is not a complete, intact shard; None when it is.
+
+    Complete: every file there, its run finished all its events, and every file matches the
+    sha256 of the shard's `checksums.json`.
+    """
+    missing = [name for name in (*SHARD_FILES, CHECKSUMS) if not (folder / name).is_file()]
+    if missing:
+        return f"missing {', '.join(missing)}"
     try:
-        summary = json.loads((folder / "run.json").read_text())["summary"]
-        config = json.loads((folder / "run.json").read_text())["config"]
-        wanted = config["hazards"]
-    except (ValueError, KeyError):
-        return False
-    return bool(summary["events"] == wanted)
+        doc = json.loads((folder / "run.json").read_text())
+        done, wanted = doc["summary"]["events"], doc["config"]["hazards"]
+        checksums = json.loads((folder / CHECKSUMS).read_text())
+    except (ValueError, KeyError, TypeError) as err:
+        return f"unreadable run.json or {CHECKSUMS} ({err})"
+    if done != wanted:
+        return f"its run recorded {done} of {wanted} events"
+    if not isinstance(checksums, dict):
+        return f"{CHECKSUMS} is not a mapping"
+    wrong = [name for name in SHARD_FILES if checksums.get(name) != sha256(folder / name)]
+    if wrong:
+        return f"{', '.join(wrong)} no longer match {CHECKSUMS}"
+    return None
+
+
+def shard_complete(folder: Path) -> bool:
+    """A shard folder is complete and its files match their checksums."""
+    return shard_problem(folder) is None
+
+
+def die_with_parent() -> None:
+    """In a shard process: be killed when the `cosim dataset` that started it dies.
+
+    Does nothing unless `PARENT_ENV` is set (to the parent's pid) or off Linux. Without it a
+    SIGKILLed build would leave its shard runs going, writing into folders a rerun reuses.
+    """
+    parent = os.environ.get(PARENT_ENV)
+    if parent is None or not sys.platform.startswith("linux"):
+        return
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != int(parent):  # the parent died before the request took effect
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
@@ -123,16 +174,71 @@ def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
         "--first-event-id", str(shard.first_event_id),
         "--backend", backend, "--out", str(tmp),
     ]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    env = {**os.environ, PARENT_ENV: str(os.getpid())}
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
-        raise RuntimeError(f"shard {shard.path} ({shard.net}, seed {shard.seed}) failed: {tail}")
+        raise DatasetError(f"shard {shard.path} ({shard.net}, seed {shard.seed}) failed: {tail}")
+    checksums = {name: sha256(tmp / name) for name in SHARD_FILES}
+    write_text_atomic(tmp / CHECKSUMS, json.dumps(checksums, indent=1) + "\n")
     os.replace(tmp, final)
     return final
 
 
+@contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold `out/.lock` for the duration; another build of the same folder is refused."""
+    with (out / ".lock").open("a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "unknown"
+            raise DatasetError(
+                f"{out}: another cosim dataset (pid {holder}) is writing this folder"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"{os.getpid()}\n")
+        f.flush()
+        yield
+
+
+def _remove_leftovers(out: Path) -> None:
+    """Remove the hidden temporaries of a killed build (the lock is held: none is in use)."""
+    for path in out.glob(".*.tmp"):
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+
+
 ProgressFn = Callable[[int, int], None]
 """Called with (events in complete shards, shards running)."""
+
+
+NoticeFn = Callable[[str], None]
+"""Called with a one-line notice (a shard found corrupted and redone)."""
+
+
+def _adopt_unchecksummed(folder: Path, notice: NoticeFn | None) -> None:
+    """Give a shard renamed into place before shards carried checksums its `checksums.json`.
+
+    Such a shard was complete when renamed (the rename came after its run); nothing older can
+    verify it, so its files are trusted once and checksummed from now on.
+    """
+    if (folder / CHECKSUMS).exists() or not all((folder / n).is_file() for n in SHARD_FILES):
+        return
+    try:
+        doc = json.loads((folder / "run.json").read_text())
+        complete = doc["summary"]["events"] == doc["config"]["hazards"]
+    except (ValueError, KeyError, TypeError):
+        return
+    if complete:
+        checksums = {name: sha256(folder / name) for name in SHARD_FILES}
+        write_text_atomic(folder / CHECKSUMS, json.dumps(checksums, indent=1) + "\n")
+        if notice is not None:
+            notice(f"{folder}: written before shards carried checksums; checksummed now")
 
 
 def build(
@@ -145,30 +251,49 @@ def build(
     holdout_net: str | None = None,
     progress: ProgressFn | None = None,
     targets: int = 8,
+    notice: NoticeFn | None = None,
 ) -> dict[str, object]:
-    """Make (or finish) the dataset in `out` and return its manifest."""
+    """Make (or finish) the dataset in `out` and return its manifest.
+
+    Raises:
+        ValueError: `holdout_net` is not among `nets`.
+        DatasetError: a shard's run failed, or another build holds the folder.
+    """
     if holdout_net is not None and holdout_net not in nets:
         raise ValueError(f"--holdout-net {holdout_net} is not among --nets {','.join(nets)}")
     out.mkdir(parents=True, exist_ok=True)
-    shards = plan(nets, events, seed, per_shard, targets)
-    todo = [s for s in shards if not shard_complete(out / s.path)]
-    done_events = sum(s.events for s in shards if s not in todo)
-    t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        running: dict[Future[Path], Shard] = {pool.submit(run_shard, s, out): s for s in todo}
-        if progress is not None:
-            progress(done_events, min(len(running), workers))
-        while running:
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                shard = running.pop(fut)
-                fut.result()  # raises the shard's error
-                done_events += shard.events
+    with _locked(out):
+        _remove_leftovers(out)
+        shards = plan(nets, events, seed, per_shard, targets)
+        todo = []
+        for s in shards:
+            folder = out / s.path
+            _adopt_unchecksummed(folder, notice)
+            problem = shard_problem(folder) if folder.exists() else "absent"
+            if problem is None:
+                continue
+            todo.append(s)
+            if folder.exists():
+                if notice is not None:
+                    notice(f"{folder}: {problem}; simulating it again")
+                shutil.rmtree(folder)
+        done_events = sum(s.events for s in shards if s not in todo)
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+            running: dict[Future[Path], Shard] = {pool.submit(run_shard, s, out): s for s in todo}
             if progress is not None:
                 progress(done_events, min(len(running), workers))
-    manifest = make_manifest(out, shards, nets, events, seed, holdout_net)
-    manifest["wall_time"] = time.perf_counter() - t0
-    write_text_atomic(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
+            while running:
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    shard = running.pop(fut)
+                    fut.result()  # raises the shard's error
+                    done_events += shard.events
+                if progress is not None:
+                    progress(done_events, min(len(running), workers))
+        manifest = make_manifest(out, shards, nets, events, seed, holdout_net)
+        manifest["wall_time"] = time.perf_counter() - t0
+        write_text_atomic(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
     return manifest
 
 
@@ -180,7 +305,7 @@ def make_manifest(
     seed: int,
     holdout_net: str | None,
 ) -> dict[str, object]:
-    """Checksums of every shard file and the split of every event id."""
+    """Checksums of every shard file (its verified `checksums.json`) and every event's split."""
     split: dict[str, list[int]] = {"train": [], "val": [], "test": [], "holdout": []}
     entries = []
     for s in shards:
@@ -193,7 +318,7 @@ def make_manifest(
                 **asdict(s),
                 "path": s.path,
                 "first_event_id": s.first_event_id,
-                "files": {name: sha256(folder / name) for name in SHARD_FILES},
+                "files": json.loads((folder / CHECKSUMS).read_text()),
             }
         )
     return {

@@ -53,7 +53,7 @@ def test_manifest_lists_shards_checksums_and_a_complete_split(dataset: Path) -> 
     assert len(ids) == 6 == len(set(ids))  # unique across the dataset
     in_split = [i for part in m["split"].values() for i in part]
     assert sorted(in_split) == sorted(ids)
-    assert not list(dataset.glob(".*"))  # no temporary shard left
+    assert not list(dataset.glob(".*.tmp"))  # no temporary shard left
 
 
 @pytest.mark.slow
