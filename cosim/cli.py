@@ -260,10 +260,13 @@ def dataset_command(
         def progress(done: int, running: int) -> None:
             bar.update(task, completed=done, running=running)
 
+        def notice(line: str) -> None:
+            bar.console.print(line, highlight=False, soft_wrap=True)
+
         try:
             manifest = build(
                 out, names, events, workers, seed, events_per_shard, holdout_net, progress,
-                targets, notice=lambda line: bar.console.print(line, highlight=False),
+                targets, notice,
             )  # fmt: skip
         except RuntimeError as err:
             fail(str(err))
