@@ -14,11 +14,18 @@ after each epoch, the best checkpoint kept by validation minFDE. `OUT_DIR` holds
 
 Seeded: the shuffling of epoch e and its dropout draws depend on (seed, e) only, so a resumed
 run repeats what the uninterrupted one would have done (on the same device).
+
+Killed at any moment (SIGKILL included), `OUT_DIR` holds one consistent epoch: an epoch's files
+are written to `.epoch.tmp/`, which is renamed `.epoch.ready/` once complete, and then moved
+into place one by one; the next `train` in `OUT_DIR` first finishes such a move (or drops an
+incomplete `.epoch.tmp/`), so a resume starts from the last epoch written in full.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -111,6 +118,38 @@ def _val_metric(val: Mapping[str, Any]) -> float:
     return value if math.isfinite(value) else math.inf
 
 
+def _finish_epoch_files(out: Path) -> None:
+    """Complete the move of an epoch's files that a kill interrupted; drop an incomplete one."""
+    ready = out / ".epoch.ready"
+    if ready.is_dir():
+        for path in sorted(ready.iterdir()):
+            os.replace(path, out / path.name)
+        ready.rmdir()
+    shutil.rmtree(out / ".epoch.tmp", ignore_errors=True)
+
+
+def _save_epoch(
+    out: Path,
+    model: nn.Module,
+    info: CheckpointInfo,
+    optimizer: torch.optim.Optimizer,
+    best: bool,
+) -> None:
+    """Write the epoch's `last` (and, if `best`, `best`) checkpoint and the optimizer state.
+
+    All or nothing under SIGKILL: see the module docstring.
+    """
+    staging = out / ".epoch.tmp"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    if best:
+        save_checkpoint(staging / "best", model, info)
+    save_checkpoint(staging / "last", model, info)
+    save_optimizer(staging / "last.optimizer", optimizer, info.meta)
+    os.replace(staging, out / ".epoch.ready")
+    _finish_epoch_files(out)
+
+
 def train(
     data_dir: Path | str,
     model_name: str = "risk_aware",
@@ -163,6 +202,7 @@ def train(
     dev = torch.device(device) if device is not None else default_device()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    _finish_epoch_files(out)
     cache: Path | None
     if cache_dir is True:
         cache = default_cache_dir(data_dir)
@@ -198,6 +238,11 @@ def train(
             )
         model.load_state_dict(loaded.state_dict())
         state = load_optimizer(out / "last.optimizer", optimizer)
+        if state.get("epoch") != info.meta.get("epoch"):
+            raise ValueError(
+                f"{last_json}: epoch {info.meta.get('epoch')}, but last.optimizer.json is of "
+                f"epoch {state.get('epoch')}; they were not written together"
+            )
         start = int(state["epoch"]) + 1
         history = list(info.meta.get("history", []))
         best_epoch = int(state["best_epoch"])
@@ -258,11 +303,9 @@ def train(
             "train_events": len(train_set),
             "val_events": len(val_set),
         }
-        info = CheckpointInfo(model_name, config, points, meta)
-        if improved:
-            save_checkpoint(out / "best", model, info)
-        save_checkpoint(out / "last", model, info)
-        save_optimizer(out / "last.optimizer", optimizer, meta)
+        _save_epoch(
+            out, model, CheckpointInfo(model_name, config, points, meta), optimizer, improved
+        )
         if on_progress is not None:
             on_progress(Progress(epoch, epochs, steps, steps, epoch_lr, means, val))
 
