@@ -272,8 +272,10 @@ class Simulation:
         return self._frame(results)
 
     def _frame(self, results: dict[str, dict[int, Any]]) -> Frame:
-        ids = list(results)
-        values = list(results.values())
+        # Sorted by id: libsumo reports its vehicles sorted, TraCI in subscription order, and
+        # whatever iterates over a frame (the hazard search) must not depend on the backend.
+        ids = sorted(results)
+        values = [results[vid] for vid in ids]
         n = len(ids)
         pos = np.array([v[tc.VAR_POSITION] for v in values], dtype=np.float64).reshape(n, 2)
         angle = np.fromiter((v[tc.VAR_ANGLE] for v in values), np.float64, n)

@@ -1,0 +1,31 @@
+"""The same net, seed and arguments give the same tables: run after run, and on both backends."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from tests.conftest import run_cli
+
+RUN = ["run", "--net", "highway_merge", "--hazards", "3", "--seed", "2"]
+
+
+@pytest.mark.slow
+def test_repeated_runs_and_both_backends_record_the_same_tables(tmp_path: Path) -> None:
+    outs = {
+        "first": tmp_path / "libsumo_1",
+        "second": tmp_path / "libsumo_2",
+        "traci": tmp_path / "traci",
+    }
+    for name, out in outs.items():
+        backend = "traci" if name == "traci" else "libsumo"
+        proc = run_cli(*RUN, "--backend", backend, "--out", str(out))
+        assert proc.returncode == 0, proc.stderr
+    for table in ("events.parquet", "tracks.parquet", "lanes.parquet"):
+        first = pq.read_table(outs["first"] / table)
+        assert first.num_rows > 0
+        # Content, not bytes: the tables' rows and schema.
+        assert first.equals(pq.read_table(outs["second"] / table)), table
+        assert first.equals(pq.read_table(outs["traci"] / table)), f"{table}: traci differs"
