@@ -38,6 +38,8 @@ CHECKPOINT_FORMAT = "predictor-checkpoint"
 OPTIMIZER_FORMAT = "predictor-optimizer"
 CHECKPOINT_VERSION = 1
 _MAX_HEADER = 100_000_000
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "risk_aware_small.json"
+"""The shipped checkpoint: the small risk-aware model the loop predicts with by default."""
 
 
 @dataclass(frozen=True)

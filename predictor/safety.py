@@ -87,20 +87,17 @@ def path_states(
     return heading, length / dt, turn / dt
 
 
-def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -> ModeOutcomes:
-    """Risk and first contact of every mode against the other vehicles' true futures.
-
-    Args:
-        trajectories: `(E, K, Tf, 2)` predicted positions (m), agent frame.
-        samples: the E samples (their `others_future`, `target_size`, `target_mass`).
-        task: supplies the future times.
-    """
-    xy = np.asarray(trajectories, dtype=np.float64)
-    e, k, tf = xy.shape[:3]
-    if len(samples) != e:
-        raise ValueError(f"{e} predictions for {len(samples)} samples")
+def _mode_states(
+    xy: FloatArray,
+    others_future: AnyArray,
+    others_valid: BoolArray,
+    target_size: FloatArray,
+    target_mass: FloatArray,
+    task: TaskConfig,
+) -> tuple[risk.VehicleStates, risk.VehicleStates]:
+    """The target along every mode `(E, K, Tf)` and the other vehicles `(E, 1, V, Tf)`."""
     heading, speed, yaw_rate = path_states(xy, task.future_times)
-    size = samples.target_size[:, None, None, :]
+    size = target_size[:, None, None, :]
     target = risk.VehicleStates(
         x=xy[..., 0],
         y=xy[..., 1],
@@ -109,14 +106,13 @@ def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -
         yaw_rate=yaw_rate,
         length=size[..., 0],
         width=size[..., 1],
-        mass=samples.target_mass[:, None, None],
+        mass=target_mass[:, None, None],
     )
-    o = samples.others_future.astype(np.float64)
-    valid = samples.others_valid
+    o = others_future.astype(np.float64)
     f = OTHERS_LAYOUT.index
 
     def field(name: str, absent: float) -> FloatArray:
-        value: FloatArray = np.where(valid, o[..., f(name)], absent)[:, None]  # (E, 1, V, Tf)
+        value: FloatArray = np.where(others_valid, o[..., f(name)], absent)[:, None]
         return value
 
     others = risk.VehicleStates(
@@ -129,23 +125,48 @@ def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -
         width=field("width", 1.8),
         mass=field("mass", 1500.0),
     )
-    pair = risk.pairwise_risk(target, others, valid=valid[:, None])
-    r = pair.R_0.max(axis=-1) / risk.DEFAULT_RISK_PARAMS.risk_cap  # (E, K)
+    return target, others
 
+
+def _first_contacts(
+    target: risk.VehicleStates, others: risk.VehicleStates, tf: int
+) -> tuple[IntArray, FloatArray]:
+    """Per mode `(E, K)`: the future step of the first contact (`tf` if none), its speed."""
+    e, k = target.x.shape[:2]
     boxes_t = target.boxes()[:, :, None]  # (E, K, 1, Tf, 5)
     boxes_o = others.boxes()  # (E, 1, V, Tf, 5)
     contact = risk.first_contact(
         boxes_t, boxes_o, target.velocity()[:, :, None], others.velocity()
     )  # (E, K, V)
     frame = np.where(contact.frame >= 0, contact.frame, tf)
-    first = frame.min(axis=-1) if frame.shape[-1] else np.full((e, k), tf)
-    touches = first < tf
-    partner = frame.argmin(axis=-1) if frame.shape[-1] else np.zeros((e, k), np.int64)
-    speed_at = (
-        np.take_along_axis(contact.relative_speed, partner[..., None], axis=-1)[..., 0]
-        if frame.shape[-1]
-        else np.zeros((e, k))
+    if not frame.shape[-1]:
+        return np.full((e, k), tf), np.zeros((e, k))
+    partner = frame.argmin(axis=-1)
+    speed = np.take_along_axis(contact.relative_speed, partner[..., None], axis=-1)[..., 0]
+    first: IntArray = frame.min(axis=-1)
+    return first, speed
+
+
+def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -> ModeOutcomes:
+    """Risk and first contact of every mode against the other vehicles' true futures.
+
+    Args:
+        trajectories: `(E, K, Tf, 2)` predicted positions (m), agent frame.
+        samples: the E samples (their `others_future`, `target_size`, `target_mass`).
+        task: supplies the future times.
+    """
+    xy = np.asarray(trajectories, dtype=np.float64)
+    e, _, tf = xy.shape[:3]
+    if len(samples) != e:
+        raise ValueError(f"{e} predictions for {len(samples)} samples")
+    valid = samples.others_valid
+    target, others = _mode_states(
+        xy, samples.others_future, valid, samples.target_size, samples.target_mass, task
     )
+    pair = risk.pairwise_risk(target, others, valid=valid[:, None])
+    r = pair.R_0.max(axis=-1) / risk.DEFAULT_RISK_PARAMS.risk_cap  # (E, K)
+    first, speed_at = _first_contacts(target, others, tf)
+    touches = first < tf
     times = np.asarray(task.future_times)
     return ModeOutcomes(
         risk=r,
@@ -153,6 +174,44 @@ def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -
         contact_time=np.where(touches, times[np.minimum(first, tf - 1)], HORIZON),
         contact_speed=np.where(touches, speed_at, 0.0),
     )
+
+
+def collision_probability(
+    trajectories: ArrayLike,
+    probabilities: ArrayLike,
+    others_future: AnyArray,
+    others_valid: BoolArray,
+    target_size: FloatArray,
+    target_mass: FloatArray,
+    task: TaskConfig,
+    k: int = 6,
+) -> FloatArray:
+    """The estimated collision probability P of `shared/spec/metrics.md` per sample `(E,)`.
+
+    P = the sum of the renormalised probabilities of the top `k` modes that make contact
+    with another vehicle following its ground-truth future (the contact test of
+    `mode_outcomes`, without the risk).
+
+    Args:
+        trajectories: `(E, K, Tf, 2)` predicted positions (m), agent frame.
+        probabilities: `(E, K)`.
+        others_future: `(E, V, Tf, len(OTHERS_LAYOUT))` the other vehicles, agent frame.
+        others_valid: `(E, V, Tf)`.
+        target_size: `(E, 2)` the target's length and width (m).
+        target_mass: `(E,)` (kg).
+        task: supplies the future times.
+        k: modes.
+    """
+    top, p = top_k(trajectories, probabilities, k)
+    target, others = _mode_states(top, others_future, others_valid, target_size, target_mass, task)
+    first, _ = _first_contacts(target, others, top.shape[2])
+    return contact_probability(p, first < top.shape[2])
+
+
+def contact_probability(probabilities: FloatArray, contact: BoolArray) -> FloatArray:
+    """`(E,)` the summed probability of the modes that make contact, from `(E, K)` each."""
+    p: FloatArray = (probabilities * contact).sum(axis=1)
+    return p
 
 
 def roc_auc(scores: ArrayLike, positive: ArrayLike) -> float:
@@ -234,7 +293,7 @@ def safety_metrics(
     r1, r6 = _pick(risk_err)
     v1, v6 = _pick(velo_err)
     t1, t6 = _pick(time_err)
-    p_coll = (p * out.contact).sum(axis=1)
+    p_coll = contact_probability(p, out.contact)
     metrics: dict[str, float] = {
         "MSE_risk_k1": _mean((100.0 * r1) ** 2),
         "MSE_risk_k6": _mean((100.0 * r6) ** 2),

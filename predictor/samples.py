@@ -913,3 +913,85 @@ def describe(samples: Samples) -> dict[str, Any]:
         "groups": {g: int(c) for g, c in zip(COLLISION_GROUPS, counts, strict=True)},
         "shapes": {k: list(v.shape[1:]) for k, v in samples.arrays().items()},
     }
+
+
+# ---------------------------------------------------------------- live use
+
+
+LIVE_RADIUS = 100.0
+"""A live sample holds the vehicles within this distance (m) of its target at some history
+step (the 100 m neighbourhood `tracks.parquet` keeps around a target)."""
+
+
+def samples_from_history(
+    vehicle_id: Sequence[str],
+    states: Mapping[str, FloatArray],
+    valid: BoolArray,
+    vclass: Sequence[str],
+    targets: Sequence[int],
+    hazards: Sequence[int],
+    lanes: LanePoints,
+    task: TaskConfig,
+    radius: float = LIVE_RADIUS,
+) -> Samples:
+    """Samples of the present for prediction in the loop: every target predicted from now.
+
+    The conversion `samples_from_tables` makes of an event's window at its onset, for the
+    current moment instead: each target's window holds the vehicles within `radius` of it at
+    some history step (the target first, the others in id order, as the tables give them),
+    their states at the history frames, and no future (every future step invalid, so the
+    future, future risk and `others_*` arrays are empty). Shapes: V vehicles, Th =
+    `task.history_steps`, E targets.
+
+    Args:
+        vehicle_id: SUMO ids `(V,)`.
+        states: the state columns of `tracks.parquet` (`x`, `y`, `heading`, `speed`, `accel`,
+            `yaw_rate`, `length`, `width`), each `(V, Th)`, world frame, SI units, at the
+            history steps of `task` (every `task.stride`-th frame, the last one now).
+        valid: `(V, Th)` the vehicle is on the road at that step.
+        vclass: SUMO vehicle class of each vehicle `(V,)`.
+        targets: row of each target `(E,)`; it must be valid at the last step.
+        hazards: row of each target's hazard vehicle `(E,)`, -1 for none (role `background`
+            for everyone else).
+        lanes: the map, resampled once (`resample_lanes`).
+        task: the sample definition.
+        radius: neighbourhood of a target (m).
+
+    Returns:
+        E samples; `event_id` is the index into `targets`, `group` non-collision.
+
+    Raises:
+        ValueError: shapes disagree, a target is not valid now, or a vehicle class is unknown.
+    """
+    th = task.history_steps
+    v = len(vehicle_id)
+    if valid.shape != (v, th) or any(states[c].shape != (v, th) for c in _STATE_COLUMNS):
+        raise ValueError(f"samples_from_history: states and valid must be ({v}, {th}) arrays")
+    ids = np.asarray(vehicle_id, dtype=object)
+    frames = task.history_frames
+    parts: list[dict[str, AnyArray]] = []
+    for e, (t, h) in enumerate(zip(targets, hazards, strict=True)):
+        if not valid[t, -1]:
+            raise ValueError(f"target {vehicle_id[t]!r} is not on the road now")
+        both = valid & valid[t]
+        gap = np.hypot(states["x"] - states["x"][t], states["y"] - states["y"][t])
+        near = np.flatnonzero((both & (gap <= radius)).any(axis=1))
+        near = near[near != t]
+        near = near[np.argsort(ids[near], kind="stable")]
+        rows = np.concatenate([[t], near]).astype(np.int64)
+        dense: dict[str, FloatArray] = {}
+        for name in _STATE_COLUMNS:
+            a = np.zeros((len(rows), task.n_frames))
+            a[:, frames] = states[name][rows]
+            dense[name] = a
+        ok = np.zeros((len(rows), task.n_frames), np.bool_)
+        ok[:, frames] = valid[rows]
+        for name in ("length", "width"):
+            dense[name] = np.where(ok, dense[name], np.max(dense[name], axis=1, keepdims=True))
+        role = ["target"] + ["hazard" if r == h else "background" for r in rows[1:].tolist()]
+        w = _Window(**dense, valid=ok, role=role, vclass=[vclass[r] for r in rows.tolist()])
+        parts.append(_event_sample(e, None, None, w, lanes, task))
+    if not parts:
+        return empty_samples(task)
+    names = [f.name for f in fields(Samples)]
+    return Samples(**{n: np.stack([p[n] for p in parts]) for n in names})
