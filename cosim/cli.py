@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
 import typer
 from rich.console import Console
@@ -11,6 +15,11 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from cosim import nets as netlib
 from cosim.run import OutputError, RunConfig, prepare_output, run
+
+if TYPE_CHECKING:
+    from cosim.live import PredictorChoice
+    from cosim.rerun_log import RerunRecording
+    from cosim.simulation import Frame
 
 app = typer.Typer(
     help="Safety-critical trajectory data from SUMO, and a risk-aware predictor in the loop.",
@@ -46,89 +55,228 @@ def _resolve_net(net: str, routes: Path | None) -> netlib.NetSpec:
     return spec
 
 
+# The options of `cosim run`, defined once: `cosim record` takes every one of them.
+NetOpt = Annotated[
+    str, typer.Option(help="Bundled network name (see `cosim nets`) or a .net.xml path.")
+]
+HazardsOpt = Annotated[
+    int | None,
+    typer.Option(help="Record this many hazard events (else a free-flow recording).", min=1),
+]
+TargetsOpt = Annotated[int, typer.Option(help="Target vehicles whose drivers react.", min=1)]
+FirstEventOpt = Annotated[
+    int, typer.Option(help="With --hazards: number events from here.", min=0, hidden=True)
+]
+TimeoutOpt = Annotated[
+    float,
+    typer.Option(help="With --hazards: give up after this many simulated s without one.", min=1.0),
+]
+DurationOpt = Annotated[
+    float | None,
+    typer.Option(
+        help="Simulated seconds [free flow: 600; with --hazards: an upper limit].", min=0.05
+    ),
+]
+SeedOpt = Annotated[int, typer.Option(help="SUMO seed: the same seed gives the same run.")]
+ScaleOpt = Annotated[float, typer.Option(help="Background traffic density multiplier.", min=0.0)]
+OverwriteOpt = Annotated[bool, typer.Option(help="Replace the run files in a non-empty --out.")]
+RoutesOpt = Annotated[
+    Path | None, typer.Option(help="Your own route file (default: bundled or generated).")
+]
+BackendOpt = Annotated[str, typer.Option(help="libsumo (in-process) or traci.")]
+GuiOpt = Annotated[bool, typer.Option(help="Watch in sumo-gui (uses TraCI).")]
+PredictorOpt = Annotated[
+    str | None,
+    typer.Option(
+        help="With --hazards: a checkpoint (.json), cv, ca or none "
+        "[default: the shipped predictor/checkpoints/risk_aware_small.json].",
+        show_default=False,
+    ),
+]
+PredictEveryOpt = Annotated[
+    int, typer.Option(help="With --hazards: predict the targets every k-th step.", min=1)
+]
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """The options of `cosim run` (and `cosim record`) as one value."""
+
+    net: str
+    hazards: int | None
+    targets: int
+    first_event_id: int
+    no_hazard_timeout: float
+    duration: float | None
+    seed: int
+    scale: float
+    overwrite: bool
+    routes: Path | None
+    backend: str
+    gui: bool
+    predictor: str | None
+    predict_every: int
+
+
 @app.command("run")
 def run_command(
-    net: Annotated[
-        str, typer.Option(help="Bundled network name (see `cosim nets`) or a .net.xml path.")
-    ],
-    hazards: Annotated[
-        int | None,
-        typer.Option(help="Record this many hazard events (else a free-flow recording).", min=1),
-    ] = None,
-    targets: Annotated[int, typer.Option(help="Target vehicles whose drivers react.", min=1)] = 4,
-    first_event_id: Annotated[
-        int, typer.Option(help="With --hazards: number events from here.", min=0, hidden=True)
-    ] = 0,
-    no_hazard_timeout: Annotated[
-        float,
-        typer.Option(
-            help="With --hazards: give up after this many simulated s without one.", min=1.0
-        ),
-    ] = 600.0,
-    duration: Annotated[
-        float | None,
-        typer.Option(
-            help="Simulated seconds [free flow: 600; with --hazards: an upper limit].", min=0.05
-        ),
-    ] = None,
-    seed: Annotated[int, typer.Option(help="SUMO seed: the same seed gives the same run.")] = 0,
-    scale: Annotated[
-        float, typer.Option(help="Background traffic density multiplier.", min=0.0)
-    ] = 1.0,
+    net: NetOpt,
+    hazards: HazardsOpt = None,
+    targets: TargetsOpt = 4,
+    first_event_id: FirstEventOpt = 0,
+    no_hazard_timeout: TimeoutOpt = 600.0,
+    duration: DurationOpt = None,
+    seed: SeedOpt = 0,
+    scale: ScaleOpt = 1.0,
     out: Annotated[
         Path | None, typer.Option(help="Output folder [default: runs/NET-seedN].")
     ] = None,
-    overwrite: Annotated[
-        bool, typer.Option(help="Replace the run files in a non-empty --out.")
-    ] = False,
-    routes: Annotated[
-        Path | None, typer.Option(help="Your own route file (default: bundled or generated).")
-    ] = None,
-    backend: Annotated[str, typer.Option(help="libsumo (in-process) or traci.")] = "libsumo",
-    gui: Annotated[bool, typer.Option(help="Watch in sumo-gui (uses TraCI).")] = False,
+    overwrite: OverwriteOpt = False,
+    routes: RoutesOpt = None,
+    backend: BackendOpt = "libsumo",
+    gui: GuiOpt = False,
+    predictor: PredictorOpt = None,
+    predict_every: PredictEveryOpt = 1,
 ) -> None:
     """Simulate a network at 20 Hz and record it.
 
     With --hazards N: hazards strike the targets until N safety-critical events are recorded
-    (events, tracks, lanes, run.json), then a Table II-style summary is printed. Without: every
-    vehicle is recorded (trajectories, lanes, run.json).
+    (events, tracks, lanes, run.json), then a Table II-style summary is printed. The predictor
+    predicts the targets in the loop; how it did (minADE/minFDE at the onsets, collision
+    warnings) is printed and saved in run.json. Without: every vehicle is recorded
+    (trajectories, lanes, run.json).
     """
-    if backend not in ("libsumo", "traci"):
-        fail(f"unknown backend {backend!r}: use libsumo or traci", code=2)
+    opts = RunOptions(
+        net, hazards, targets, first_event_id, no_hazard_timeout, duration, seed, scale,
+        overwrite, routes, backend, gui, predictor, predict_every,
+    )  # fmt: skip
+    _execute(opts, out, None)
+
+
+@app.command("record")
+def record_command(
+    net: NetOpt,
+    hazards: HazardsOpt = None,
+    targets: TargetsOpt = 4,
+    first_event_id: FirstEventOpt = 0,
+    no_hazard_timeout: TimeoutOpt = 600.0,
+    duration: DurationOpt = None,
+    seed: SeedOpt = 0,
+    scale: ScaleOpt = 1.0,
+    out: Annotated[
+        Path | None, typer.Option(help="The Rerun recording [default: runs/NET-seedN.rrd].")
+    ] = None,
+    tables: Annotated[
+        Path | None, typer.Option(help="Also keep the run's tables in this folder.")
+    ] = None,
+    overwrite: OverwriteOpt = False,
+    routes: RoutesOpt = None,
+    backend: BackendOpt = "libsumo",
+    gui: GuiOpt = False,
+    predictor: PredictorOpt = None,
+    predict_every: PredictEveryOpt = 1,
+) -> None:
+    """`cosim run`, and everything logged to a Rerun recording (replay: `cosim view FILE`).
+
+    The recording holds the lanes, every vehicle's footprint and trail, each target's
+    predicted modes, its risk and predicted risk, its neighbours' risk, and the events, on the
+    timelines `step` and `sim_time`, with a default layout embedded.
+    """
+    opts = RunOptions(
+        net, hazards, targets, first_event_id, no_hazard_timeout, duration, seed, scale,
+        overwrite, routes, backend, gui, predictor, predict_every,
+    )  # fmt: skip
     spec = _resolve_net(net, routes)
-    out_dir = out if out is not None else Path("runs") / f"{spec.name}-seed{seed}"
+    rrd = out if out is not None else Path("runs") / f"{spec.name}-seed{seed}.rrd"
     try:
-        prepare_output(out_dir, overwrite)
+        _check_recording_path(rrd, overwrite)
+    except OutputError as err:
+        fail(str(err), code=2)
+    if tables is not None:
+        _execute(opts, tables, rrd)
+        return
+    with tempfile.TemporaryDirectory(prefix="cosim-record-") as tmp:
+        _execute(opts, Path(tmp), rrd)
+
+
+@app.command("view")
+def view_command(
+    file: Annotated[Path, typer.Argument(help="A recording written by `cosim record`.")],
+) -> None:
+    """Open a recording in the Rerun viewer (the same as `rerun FILE`)."""
+    if not file.is_file():
+        fail(f"{file}: no such recording", code=2)
+    raise typer.Exit(subprocess.call([sys.executable, "-m", "rerun", str(file)]))
+
+
+def _check_recording_path(rrd: Path, overwrite: bool) -> None:
+    """Refuse a recording path that exists (unless `overwrite`) or cannot be written."""
+    if rrd.is_dir():
+        raise OutputError(f"{rrd}: is a folder, not a recording file")
+    if rrd.exists() and not overwrite:
+        raise OutputError(f"{rrd}: exists (use --overwrite to replace it)")
+    try:
+        rrd.parent.mkdir(parents=True, exist_ok=True)
+        probe = rrd.with_name(f".{rrd.name}.write-test")
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise OutputError(f"{rrd}: cannot write there ({err.strerror})") from err
+
+
+def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
+    """`cosim run` with `opts` into the folder `out`, and a Rerun recording if `rrd`."""
+    if opts.backend not in ("libsumo", "traci"):
+        fail(f"unknown backend {opts.backend!r}: use libsumo or traci", code=2)
+    spec = _resolve_net(opts.net, opts.routes)
+    choice = None
+    if opts.hazards is not None:
+        from cosim.live import choose_predictor
+
+        try:
+            choice = choose_predictor(opts.predictor)
+        except ValueError as err:
+            fail(f"--predictor: {err}")
+        if choice.warning is not None:
+            err_console.print(f"[bold yellow]warning:[/] {choice.warning}", highlight=False)
+    out_dir = out if out is not None else Path("runs") / f"{spec.name}-seed{opts.seed}"
+    try:
+        prepare_output(out_dir, opts.overwrite)
     except OutputError as err:
         fail(str(err), code=2)
     if not spec.route_files:
         try:
-            spec = netlib.generate_routes(spec, out_dir, duration or 3600.0, seed)
+            spec = netlib.generate_routes(spec, out_dir, opts.duration or 3600.0, opts.seed)
         except netlib.NetError as err:
             fail(str(err))
         console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
-    if hazards is not None:
-        _run_hazards(
-            spec,
-            out_dir,
-            hazards,
-            targets,
-            duration,
-            seed,
-            scale,
-            backend,
-            gui,
-            no_hazard_timeout,
-            first_event_id,
+    recording = None
+    if rrd is not None:
+        from cosim.lanes import lanes_table
+        from cosim.rerun_log import RerunRecording
+
+        recording = RerunRecording(
+            rrd, f"{spec.name}-seed{opts.seed}", lanes_table(spec.net_file, spec.name)
         )
-        return
-    duration = 600.0 if duration is None else duration
+    if opts.hazards is not None:
+        assert choice is not None
+        _run_hazards(spec, out_dir, opts, choice, recording)
+    else:
+        _run_free(spec, out_dir, opts, recording)
+    if rrd is not None:
+        console.print(f"Recording -> {rrd} (replay: cosim view {rrd})", highlight=False)
+
+
+def _run_free(
+    spec: netlib.NetSpec, out_dir: Path, opts: RunOptions, recording: RerunRecording | None
+) -> None:
+    duration = 600.0 if opts.duration is None else opts.duration
     config = RunConfig(
         duration=duration,
-        seed=seed,
-        scale=scale,
-        backend="traci" if gui else backend,  # type: ignore[arg-type]
-        gui=gui,
+        seed=opts.seed,
+        scale=opts.scale,
+        backend="traci" if opts.gui else opts.backend,  # type: ignore[arg-type]
+        gui=opts.gui,
     )
     columns = (
         TextColumn("[bold]{task.description}"),
@@ -137,13 +285,24 @@ def run_command(
         TextColumn("{task.fields[rtf]}"),
         TimeElapsedColumn(),
     )
+    on_frame = None
+    if recording is not None:
+        rec = recording
+
+        def on_frame(frame: Frame) -> None:
+            rec.step(frame, {}, [])
+
     with Progress(*columns, console=err_console, transient=False) as bar:
         task = bar.add_task(spec.name, total=duration, rtf="")
 
         def progress(sim_s: float, wall_s: float) -> None:
             bar.update(task, completed=sim_s, rtf=f"{sim_s / max(wall_s, 1e-9):.1f}x real time")
 
-        summary = run(spec, config, out_dir, progress=progress)
+        try:
+            summary = run(spec, config, out_dir, progress=progress, on_frame=on_frame)
+        finally:
+            if recording is not None:
+                recording.close()
         bar.update(task, completed=summary.simulated_time)
     console.print(
         f"{'Interrupted: saved' if summary.interrupted else 'Recorded'} "
@@ -159,32 +318,36 @@ def run_command(
 def _run_hazards(
     spec: netlib.NetSpec,
     out_dir: Path,
-    hazards: int,
-    targets: int,
-    duration: float | None,
-    seed: int,
-    scale: float,
-    backend: str,
-    gui: bool,
-    no_hazard_timeout: float,
-    first_event_id: int,
+    opts: RunOptions,
+    choice: PredictorChoice,
+    recording: RerunRecording | None,
 ) -> None:
     from dataclasses import replace
 
     from cosim.hazards import HazardParams
+    from cosim.inloop import InLoop
+    from cosim.live import PredictionLoop
     from cosim.scenario import HazardRunConfig, HazardRunner, table_ii
 
+    assert opts.hazards is not None
     config = HazardRunConfig(
-        hazards=hazards,
-        targets=targets,
-        max_time=duration or 0.0,
-        hazard=replace(HazardParams(), no_hazard_timeout=no_hazard_timeout),
-        first_event_id=first_event_id,
-        seed=seed,
-        scale=scale,
-        backend="traci" if gui else backend,  # type: ignore[arg-type]
-        gui=gui,
+        hazards=opts.hazards,
+        targets=opts.targets,
+        max_time=opts.duration or 0.0,
+        hazard=replace(HazardParams(), no_hazard_timeout=opts.no_hazard_timeout),
+        first_event_id=opts.first_event_id,
+        seed=opts.seed,
+        scale=opts.scale,
+        backend="traci" if opts.gui else opts.backend,  # type: ignore[arg-type]
+        gui=opts.gui,
     )
+    prediction = None
+    if choice.model is not None:
+        from cosim.lanes import lanes_table
+
+        lanes = lanes_table(spec.net_file, spec.name)
+        prediction = PredictionLoop(choice, lanes, opts.predict_every)
+    observer = InLoop(prediction, recording) if (prediction or recording) else None
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -193,7 +356,7 @@ def _run_hazards(
         TimeElapsedColumn(),
     )
     with Progress(*columns, console=err_console, transient=False) as bar:
-        task = bar.add_task(spec.name, total=hazards, sim="")
+        task = bar.add_task(spec.name, total=opts.hazards, sim="")
 
         def progress(events: int, sim_s: float, wall_s: float) -> None:
             rtf = sim_s / max(wall_s, 1e-9)
@@ -201,7 +364,8 @@ def _run_hazards(
                 task, completed=events, sim=f"{sim_s:7.0f} s simulated, {rtf:5.1f}x real time"
             )
 
-        summary = HazardRunner(spec, config, out_dir, progress=progress).run()
+        runner = HazardRunner(spec, config, out_dir, progress=progress, observer=observer)
+        summary = runner.run()
         bar.update(task, completed=summary.events)
     console.print(table_ii(summary), highlight=False)
     console.print(
@@ -211,10 +375,12 @@ def _run_hazards(
         f"(no onset within the timeout, or a vehicle left mid-event) -> {out_dir}",
         highlight=False,
     )
+    if prediction is not None:
+        console.print(prediction.metrics.summary(), highlight=False)
     if summary.interrupted:
         raise typer.Exit(130)
-    if summary.events < hazards:
-        fail(f"stopped after {summary.events} of {hazards} events: {summary.stopped_reason}")
+    if summary.events < opts.hazards:
+        fail(f"stopped after {summary.events} of {opts.hazards} events: {summary.stopped_reason}")
 
 
 @app.command("dataset")

@@ -122,6 +122,7 @@ def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
         "--seed", str(shard.seed), "--targets", str(shard.targets),
         "--first-event-id", str(shard.first_event_id),
         "--backend", backend, "--out", str(tmp),
+        "--predictor", "none",  # a dataset needs no predictions, and runs faster without
     ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:

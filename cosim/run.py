@@ -19,7 +19,7 @@ from cosim.lanes import lanes_table
 from cosim.nets import NetSpec
 from cosim.recording import TrajectoryRecorder
 from cosim.schema import write_table, write_text_atomic
-from cosim.simulation import Backend, Simulation
+from cosim.simulation import Backend, Frame, Simulation
 
 OUTPUT_FILES = (
     "trajectories.parquet",
@@ -102,10 +102,12 @@ def run(
     config: RunConfig,
     out: Path,
     progress: ProgressFn | None = None,
+    on_frame: Callable[[Frame], None] | None = None,
 ) -> RunSummary:
     """Simulate `config.duration` seconds of `net` and record everything into `out`.
 
-    `out` must exist (see `prepare_output`). Returns the summary also written to `run.json`.
+    `out` must exist (see `prepare_output`). `on_frame` sees every frame (a Rerun recording).
+    Returns the summary also written to `run.json`.
     """
     summary = RunSummary()
     write_table(out / "lanes.parquet", lanes_table(net.net_file, net.name))
@@ -127,6 +129,8 @@ def run(
             for _ in range(n_steps):
                 frame = sim.step()
                 recorder.add(frame)
+                if on_frame is not None:
+                    on_frame(frame)
                 seen.update(frame.vehicle_id)
                 vehicle_steps += len(frame)
                 summary.max_vehicles = max(summary.max_vehicles, len(frame))

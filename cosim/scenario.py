@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pyarrow as pa
@@ -126,6 +126,8 @@ class HazardSummary:
     wrecks_removed: int = 0
     stopped_reason: str = ""
     interrupted: bool = False
+    online: dict[str, Any] = field(default_factory=dict)
+    """The in-loop predictor's figures (`cosim.live.OnlineMetrics`), when one ran."""
 
 
 @dataclass
@@ -165,7 +167,8 @@ class TargetSlot:
     paced: str | None = None  # ramp vehicle timed to merge beside it
 
 
-def _states(frame: Frame, rows: np.ndarray) -> risk.VehicleStates:
+def frame_states(frame: Frame, rows: np.ndarray) -> risk.VehicleStates:
+    """The risk states of the vehicles at `rows` of a frame (any index shape)."""
     return risk.VehicleStates(
         x=frame.x[rows], y=frame.y[rows], heading=frame.heading[rows],
         speed=frame.speed[rows], yaw_rate=frame.yaw_rate[rows],
@@ -184,14 +187,41 @@ def _box(frame: Frame, rows: np.ndarray | int) -> np.ndarray:
 ProgressFn = Callable[[int, float, float], None]
 """Called now and then with (events done, simulated seconds, wall seconds)."""
 
+EVENT_KINDS = ("trigger", "onset", "contact", "finish", "abort")
+"""What `HazardObserver.event` reports: a hazard is triggered, reaches its onset, the target
+touches another vehicle, the event's window ends (the window is then `runner.buffer`), or the
+hazard is dropped."""
+
+
+class HazardObserver(Protocol):
+    """Watches a hazard run without changing it (the predictor in the loop, a recording)."""
+
+    def step(self, runner: HazardRunner, frame: Frame) -> None:
+        """After every step, once the runner has handled the frame."""
+        ...
+
+    def event(self, runner: HazardRunner, kind: str, ev: ActiveEvent, frame: Frame) -> None:
+        """When an event changes (`EVENT_KINDS`)."""
+        ...
+
+    def close(self, runner: HazardRunner) -> None:
+        """At the end of the run, before `run.json` is written (may fill `summary.online`)."""
+        ...
+
 
 class HazardRunner:
     """Run SUMO until `config.hazards` events are recorded into `out`."""
 
     def __init__(
-        self, net: NetSpec, config: HazardRunConfig, out: Path, progress: ProgressFn | None = None
+        self,
+        net: NetSpec,
+        config: HazardRunConfig,
+        out: Path,
+        progress: ProgressFn | None = None,
+        observer: HazardObserver | None = None,
     ) -> None:
         self.net = net
+        self.observer = observer
         self.config = config
         self.p = config.hazard
         self.out = out
@@ -251,6 +281,8 @@ class HazardRunner:
                     self.summary.steps += 1
                     if frame.time >= self.p.warmup:
                         self._step(frame, tracks)
+                    if self.observer is not None:
+                        self.observer.step(self, frame)
                     if self.progress is not None and self.summary.steps % 20 == 0:
                         self.progress(self.summary.events, frame.time, time.perf_counter() - t0)
                     if cfg.max_time and frame.time >= cfg.max_time:
@@ -267,6 +299,8 @@ class HazardRunner:
             self.summary.interrupted = True
             self.summary.stopped_reason = "interrupted"
         finally:
+            if self.observer is not None:
+                self.observer.close(self)
             tracks.close()
             if recorder is not None:
                 recorder.close()
@@ -459,7 +493,9 @@ class HazardRunner:
         # becomes the hazard (the paper's selection rule).
         ti = index[target]
         rows = np.array([index[c.vehicle_id] for c in candidates])
-        pr = risk.pairwise_risk(_states(frame, np.array([ti])), _states(frame, rows[:, None]))
+        pr = risk.pairwise_risk(
+            frame_states(frame, np.array([ti])), frame_states(frame, rows[:, None])
+        )
         score = pr.R[:, 0] + 1e-6 * pr.p[:, 0]
         best = candidates[int(np.argmax(score))]
         self._start_event(slot_i, slot, best, frame, index)
@@ -498,6 +534,8 @@ class HazardRunner:
         self.last_trigger_time = frame.time
         slot.wanted = None
         self.api.vehicle.setColor(h, (40, 80, 230, 255))
+        if self.observer is not None:
+            self.observer.event(self, "trigger", ev, frame)
 
     # -- an event's life ---------------------------------------------------------------------
     def _update_event(
@@ -512,6 +550,8 @@ class HazardRunner:
                 ev.onset_step = frame.step
                 ev.onset_lane = frame.lane_id[ti]
                 ev.plan = draw_plan(ev.profile, self.rng, self._steer_side(ev, frame.lane_id[ti]))
+                if self.observer is not None:
+                    self.observer.event(self, "onset", ev, frame)
             elif (frame.step - ev.trigger_step) * STEP > self.p.onset_timeout:
                 self._abort(ev)
                 return
@@ -532,6 +572,8 @@ class HazardRunner:
             if ev.collision_time is None:
                 self._check_contact(ev, frame, index, t)
         if frame.step - ev.onset_step == WINDOW_AFTER - 1:
+            if self.observer is not None:
+                self.observer.event(self, "finish", ev, frame)
             self._finish(ev, tracks)
 
     def _steer_side(self, ev: ActiveEvent, lane_id: str) -> int:
@@ -590,6 +632,8 @@ class HazardRunner:
         if ev.driver is not None:
             ev.driver.stopped = True
         self._stop_vehicle(partner)
+        if self.observer is not None:
+            self.observer.event(self, "contact", ev, frame)
 
     def _stop_vehicle(self, vid: str) -> None:
         """Make a vehicle in a collision brake to a stop, whoever drives it."""
@@ -670,6 +714,8 @@ class HazardRunner:
 
     def _abort(self, ev: ActiveEvent) -> None:
         self.summary.aborted_hazards += 1
+        if self.observer is not None:
+            self.observer.event(self, "abort", ev, self.buffer[-1])
         self._close(ev)
 
     def _close(self, ev: ActiveEvent) -> None:

@@ -538,55 +538,58 @@ def _event_sample(
     risk_in = np.zeros((n_max, len(hist), len(RISK_LAYOUT)), np.float32)
     risk_in[:n] = RISK_LAYOUT.stack(risk_values) * valid_h[..., None]
 
-    # Ground-truth futures of the kept agents.
-    sel_f = np.ix_(rows, fut)
-    valid_f = w.valid[sel_f]
-    xy_f = to_agent_frame(np.stack([w.x[sel_f], w.y[sel_f]], axis=-1), origin)
-    heading_f = w.heading[sel_f] - origin[2]
-    future_values = {
-        "x": xy_f[..., 0],
-        "y": xy_f[..., 1],
-        "vx": w.speed[sel_f] * np.cos(heading_f),
-        "vy": w.speed[sel_f] * np.sin(heading_f),
-    }
     future = np.zeros((n_max, len(fut), len(FUTURE_LAYOUT)), np.float32)
-    future[:n] = FUTURE_LAYOUT.stack(future_values) * valid_f[..., None]
     future_valid = np.zeros((n_max, len(fut)), np.bool_)
-    future_valid[:n] = valid_f
-
-    # The target's future risk against every recorded vehicle's ground-truth future.
-    everyone = np.arange(1, len(w.role), dtype=np.int64)
-    target_f = _reshape(_states(w, rows[:1], fut, masses), (len(fut),))
-    future_feats = risk.risk_features(
-        target_f, _states(w, everyone, fut, masses), valid=w.valid[np.ix_(everyone, fut)]
-    )
-    future_risk = (future_feats.target * valid_f[0, :, None]).astype(np.float32)
-
-    # Every other vehicle's ground-truth future, nearest to the target over the future first.
+    future_risk = np.zeros((len(fut), len(RISK_CHANNELS)), np.float32)
     v_max = task.max_others
-    valid_o = w.valid[np.ix_(everyone, fut)]
-    gap = np.hypot(
-        w.x[np.ix_(everyone, fut)] - w.x[0, fut], w.y[np.ix_(everyone, fut)] - w.y[0, fut]
-    )
-    nearest = np.where(valid_o & valid_f[0], gap, np.inf).min(axis=1)
-    keep = everyone[np.argsort(nearest, kind="stable")][:v_max]
-    keep = keep[np.isfinite(np.sort(nearest, kind="stable")[:v_max])]
-    sel_o = np.ix_(keep, fut)
-    xy_o = to_agent_frame(np.stack([w.x[sel_o], w.y[sel_o]], axis=-1), origin)
-    others_values = {
-        "x": xy_o[..., 0],
-        "y": xy_o[..., 1],
-        "heading": _wrap(w.heading[sel_o] - origin[2]),
-        "speed": w.speed[sel_o],
-        "yaw_rate": w.yaw_rate[sel_o],
-        "length": w.length[sel_o],
-        "width": w.width[sel_o],
-        "mass": np.broadcast_to(masses[keep][:, None], xy_o.shape[:2]),
-    }
     others_future = np.zeros((v_max, len(fut), len(OTHERS_LAYOUT)), np.float32)
-    others_future[: len(keep)] = OTHERS_LAYOUT.stack(others_values) * w.valid[sel_o][..., None]
     others_valid = np.zeros((v_max, len(fut)), np.bool_)
-    others_valid[: len(keep)] = w.valid[sel_o]
+    # Live samples (`samples_from_history`) have no future: everything below would be zeros.
+    if w.valid[:, fut].any():
+        # Ground-truth futures of the kept agents.
+        sel_f = np.ix_(rows, fut)
+        valid_f = w.valid[sel_f]
+        xy_f = to_agent_frame(np.stack([w.x[sel_f], w.y[sel_f]], axis=-1), origin)
+        heading_f = w.heading[sel_f] - origin[2]
+        future_values = {
+            "x": xy_f[..., 0],
+            "y": xy_f[..., 1],
+            "vx": w.speed[sel_f] * np.cos(heading_f),
+            "vy": w.speed[sel_f] * np.sin(heading_f),
+        }
+        future[:n] = FUTURE_LAYOUT.stack(future_values) * valid_f[..., None]
+        future_valid[:n] = valid_f
+
+        # The target's future risk against every recorded vehicle's ground-truth future.
+        everyone = np.arange(1, len(w.role), dtype=np.int64)
+        target_f = _reshape(_states(w, rows[:1], fut, masses), (len(fut),))
+        future_feats = risk.risk_features(
+            target_f, _states(w, everyone, fut, masses), valid=w.valid[np.ix_(everyone, fut)]
+        )
+        future_risk[:] = future_feats.target * valid_f[0, :, None]
+
+        # Every other vehicle's ground-truth future, nearest to the target over the future first.
+        valid_o = w.valid[np.ix_(everyone, fut)]
+        gap = np.hypot(
+            w.x[np.ix_(everyone, fut)] - w.x[0, fut], w.y[np.ix_(everyone, fut)] - w.y[0, fut]
+        )
+        nearest = np.where(valid_o & valid_f[0], gap, np.inf).min(axis=1)
+        keep = everyone[np.argsort(nearest, kind="stable")][:v_max]
+        keep = keep[np.isfinite(np.sort(nearest, kind="stable")[:v_max])]
+        sel_o = np.ix_(keep, fut)
+        xy_o = to_agent_frame(np.stack([w.x[sel_o], w.y[sel_o]], axis=-1), origin)
+        others_values = {
+            "x": xy_o[..., 0],
+            "y": xy_o[..., 1],
+            "heading": _wrap(w.heading[sel_o] - origin[2]),
+            "speed": w.speed[sel_o],
+            "yaw_rate": w.yaw_rate[sel_o],
+            "length": w.length[sel_o],
+            "width": w.width[sel_o],
+            "mass": np.broadcast_to(masses[keep][:, None], xy_o.shape[:2]),
+        }
+        others_future[: len(keep)] = OTHERS_LAYOUT.stack(others_values) * w.valid[sel_o][..., None]
+        others_valid[: len(keep)] = w.valid[sel_o]
 
     map_feats, map_valid = map_polylines(lanes, origin, task)
     return {

@@ -1,0 +1,515 @@
+"""The predictor in the loop: history buffers, one batched prediction per step, online metrics.
+
+Each step the loop appends the frame to every vehicle's history (ring arrays, O(vehicles) per
+step), and every `predict_every`-th step (and at every hazard onset) predicts all targets in
+one batched call (`predictor.samples.samples_from_history`, the conversion training uses).
+When an event's window ends, its predictions are scored against what happened: minADE/minFDE
+of the prediction made at the onset, and the estimated collision probability P
+(`shared/spec/metrics.md`: the top-6 modes of the target against every other vehicle's
+ground-truth future) of every prediction made during the event, which gives the
+collision-warning lead time (first P > 0.5 to the contact) and the false alarms (P > 0.5 in
+an event without collision).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+import risk
+from cosim.events import WINDOW, WINDOW_BEFORE
+from cosim.simulation import Frame
+from predictor.baselines import PHYSICS_MODELS, PhysicsPredictor
+from predictor.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+from predictor.config import TaskConfig
+from predictor.features import OTHERS_LAYOUT
+from predictor.metrics import min_ade, min_fde, top_k
+from predictor.prediction import Predictor
+from predictor.safety import collision_probability
+from predictor.samples import LanePoints, resample_lanes, samples_from_history, to_agent_frame
+
+STEP = 0.05
+WARNING_THRESHOLD = 0.5
+"""A predicted collision probability above this is a collision warning."""
+STATE_FIELDS = ("x", "y", "heading", "speed", "accel", "yaw_rate", "length", "width")
+"""The per-vehicle states a history holds (those of `tracks.parquet`)."""
+
+
+# ---------------------------------------------------------------- the predictor
+
+
+@dataclass(frozen=True)
+class PredictorChoice:
+    """The predictor a run uses.
+
+    Attributes:
+        name: `none`, a physics model (`cv`, `ca`) or the checkpoint's JSON path.
+        model: None for `none`.
+        task: the model's sample definition.
+        warning: why the run does not use what it was meant to (the shipped checkpoint is
+            missing), or None.
+    """
+
+    name: str
+    model: Predictor | None
+    task: TaskConfig
+    warning: str | None = None
+
+
+def choose_predictor(spec: str | None, default: Path = DEFAULT_CHECKPOINT) -> PredictorChoice:
+    """Resolve `--predictor`: None (the shipped checkpoint), `none`, `cv`, `ca` or a path.
+
+    Only a missing shipped checkpoint falls back (to constant velocity, with a warning); a
+    checkpoint named by the user that cannot be loaded is an error.
+
+    Raises:
+        ValueError: a named checkpoint is missing, malformed or does not fit its model (the
+            message of `predictor.checkpoint.load_checkpoint`).
+    """
+    if spec == "none":
+        return PredictorChoice("none", None, TaskConfig())
+    if spec in PHYSICS_MODELS:
+        return PredictorChoice(spec, PhysicsPredictor(spec, TaskConfig()), TaskConfig())
+    path = default if spec is None else Path(spec)
+    if spec is None and not path.is_file():
+        task = TaskConfig()
+        return PredictorChoice(
+            "cv",
+            PhysicsPredictor("cv", task),
+            task,
+            f"the shipped checkpoint {path} is missing: predicting with constant velocity (cv)",
+        )
+    import torch
+
+    # A batch of a few targets: more intra-op threads only spin against SUMO and each other.
+    torch.set_num_threads(1)
+    model, info = load_checkpoint(path)
+    predictor: Predictor = model  # type: ignore[assignment]
+    return PredictorChoice(str(path), predictor, info.config.task)
+
+
+# ---------------------------------------------------------------- history
+
+
+class HistoryBuffer:
+    """The last `span` frames of every vehicle as dense ring arrays.
+
+    A vehicle owns one row from its first frame until `span` frames after its last; the
+    newest frame overwrites the oldest column, so a step costs O(vehicles), whatever the
+    history length.
+    """
+
+    def __init__(self, span: int, capacity: int = 128) -> None:
+        self.span = span
+        self._head = -1  # column of the newest frame
+        self._row: dict[str, int] = {}
+        self._free: list[int] = list(range(capacity - 1, -1, -1))
+        self._vclass: list[str] = [""] * capacity
+        self._last = np.zeros(capacity, np.int64)
+        self._states = np.zeros((len(STATE_FIELDS), capacity, span))
+        self._valid = np.zeros((capacity, span), np.bool_)
+
+    def _grow(self) -> None:
+        old = len(self._vclass)
+        self._free = list(range(2 * old - 1, old - 1, -1)) + self._free
+        self._vclass += [""] * old
+        self._last = np.concatenate([self._last, np.zeros(old, np.int64)])
+        self._states = np.concatenate([self._states, np.zeros_like(self._states)], axis=1)
+        self._valid = np.concatenate([self._valid, np.zeros_like(self._valid)], axis=0)
+
+    def push(self, frame: Frame) -> None:
+        """Append one frame (all vehicles of one step)."""
+        # A vehicle unseen for `span` frames has no history left: its row is free again.
+        for vid in [v for v, r in self._row.items() if self._last[r] <= frame.step - self.span]:
+            self._free.append(self._row.pop(vid))
+        rows = np.empty(len(frame), np.int64)
+        for i, vid in enumerate(frame.vehicle_id):
+            r = self._row.get(vid)
+            if r is None:
+                if not self._free:
+                    self._grow()
+                r = self._free.pop()
+                self._row[vid] = r
+                self._vclass[r] = frame.vclass[i]
+                self._valid[r] = False
+            rows[i] = r
+        self._head = (self._head + 1) % self.span
+        self._valid[:, self._head] = False
+        self._valid[rows, self._head] = True
+        self._last[rows] = frame.step
+        for k, name in enumerate(STATE_FIELDS):
+            self._states[k, rows, self._head] = getattr(frame, name)
+
+    def history(self, stride: int, steps: int) -> tuple[list[str], dict[str, Any], Any, list[str]]:
+        """Every vehicle's states at `steps` frames `stride` apart, the newest frame last.
+
+        Returns:
+            ids `(V,)`, states by name each `(V, steps)`, valid `(V, steps)`, vclass `(V,)`.
+        """
+        back = stride * np.arange(steps - 1, -1, -1)
+        if back[0] >= self.span:
+            raise ValueError(f"a history of {back[0] + 1} frames needs span >= that")
+        cols = (self._head - back) % self.span
+        rows = np.fromiter(self._row.values(), np.int64, len(self._row))
+        states = {name: self._states[k][np.ix_(rows, cols)] for k, name in enumerate(STATE_FIELDS)}
+        valid = self._valid[np.ix_(rows, cols)]
+        ids = list(self._row)
+        return ids, states, valid, [self._vclass[r] for r in rows.tolist()]
+
+
+# ---------------------------------------------------------------- predictions
+
+
+@dataclass(frozen=True)
+class StepPredictions:
+    """The predictions of one step for E targets (K modes, Tf future steps).
+
+    Attributes:
+        step: the step predicted from.
+        target_id: `(E,)` SUMO ids.
+        trajectories: `(E, K, Tf, 2)` agent frame (m), modes by decreasing probability.
+        world: `(E, K, Tf, 2)` the same in the world frame (m).
+        probabilities: `(E, K)`.
+        origin: `(E, 3)` each target's world x, y (m), heading (rad) now.
+        risk: `(E, Tf)` the predicted risk R_0 / 999 of the most probable mode (a model with
+            a risk head), or None.
+    """
+
+    step: int
+    target_id: list[str]
+    trajectories: Any
+    world: Any
+    probabilities: Any
+    origin: Any
+    risk: Any | None
+
+
+@dataclass(frozen=True)
+class EventScore:
+    """How the predictor did on one finished event.
+
+    Attributes:
+        event_id: the event.
+        collision: the target collided within the window.
+        min_ade, min_fde: of the top-6 modes predicted at the onset (m); NaN when the onset
+            was not predicted.
+        steps: `(S,)` the steps predicted during the event (trigger to contact or window end).
+        p_collision: `(S,)` the estimated collision probability of each.
+        lead_time: seconds from the first P > 0.5 to the contact (collision events warned in
+            time), else None.
+        false_alarm: an event without collision where P exceeded 0.5.
+    """
+
+    event_id: int
+    collision: bool
+    min_ade: float
+    min_fde: float
+    steps: Any
+    p_collision: Any
+    lead_time: float | None
+    false_alarm: bool
+
+
+@dataclass
+class OnlineMetrics:
+    """The predictor's online figures over a run (printed by `cosim run`, in `run.json`)."""
+
+    predictor: str = "none"
+    warning: str | None = None
+    predicted_steps: int = 0
+    predictions: int = 0
+    predict_seconds: float = 0.0
+    events: int = 0
+    onset_min_ade: float = math.nan
+    onset_min_fde: float = math.nan
+    collisions: int = 0
+    collisions_warned: int = 0
+    mean_lead_time: float = math.nan
+    non_collisions: int = 0
+    false_alarms: int = 0
+    false_alarm_rate: float = math.nan
+    scores: list[EventScore] = field(default_factory=list, repr=False)
+
+    def add(self, score: EventScore) -> None:
+        """Count one finished event."""
+        self.scores.append(score)
+        s = self.scores
+        self.events = len(s)
+        ade = [x.min_ade for x in s if math.isfinite(x.min_ade)]
+        fde = [x.min_fde for x in s if math.isfinite(x.min_fde)]
+        self.onset_min_ade = float(np.mean(ade)) if ade else math.nan
+        self.onset_min_fde = float(np.mean(fde)) if fde else math.nan
+        hits = [x for x in s if x.collision]
+        leads = [x.lead_time for x in hits if x.lead_time is not None]
+        self.collisions, self.collisions_warned = len(hits), len(leads)
+        self.mean_lead_time = float(np.mean(leads)) if leads else math.nan
+        safe = [x for x in s if not x.collision]
+        self.non_collisions = len(safe)
+        self.false_alarms = sum(x.false_alarm for x in safe)
+        self.false_alarm_rate = self.false_alarms / len(safe) if safe else math.nan
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready (NaN as None), without the per-event scores."""
+        out: dict[str, Any] = {}
+        for k, v in vars(self).items():
+            if k != "scores":
+                out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
+        return out
+
+    def summary(self) -> str:
+        """Two lines for the terminal."""
+        if self.predictor == "none":
+            return "predictor: none"
+        ms = 1e3 * self.predict_seconds / max(self.predicted_steps, 1)
+        return (
+            f"predictor {self.predictor}: {self.predicted_steps} steps predicted "
+            f"({ms:.1f} ms per batched call); at the onsets of {self.events} events minADE "
+            f"{self.onset_min_ade:.2f} m, minFDE {self.onset_min_fde:.2f} m\n"
+            f"collision warning (P > {WARNING_THRESHOLD}): {self.collisions_warned} of "
+            f"{self.collisions} collisions warned, mean lead time {self.mean_lead_time:.2f} s; "
+            f"false alarms {self.false_alarms} of {self.non_collisions} events without "
+            f"collision ({100 * self.false_alarm_rate:.0f}%)"
+        )
+
+
+class PredictionLoop:
+    """Predicts the targets in the loop and scores the predictions of finished events.
+
+    Args:
+        choice: the predictor.
+        lanes: `lanes.parquet` of the network.
+        predict_every: predict every k-th step (hazard onsets are always predicted).
+    """
+
+    def __init__(self, choice: PredictorChoice, lanes: pa.Table, predict_every: int = 1) -> None:
+        self.choice = choice
+        self.task = choice.task
+        self.predict_every = predict_every
+        self.lanes: LanePoints = resample_lanes(lanes, self.task.polyline_spacing)
+        span = int(self.task.stride * (self.task.history_steps - 1) + 1)
+        self.history = HistoryBuffer(span)
+        self.metrics = OnlineMetrics(predictor=choice.name, warning=choice.warning)
+        # Per target, its recent predictions (one event window's worth), for scoring.
+        self._recent: dict[str, deque[tuple[int, Any, Any, Any]]] = {}
+
+    def push(self, frame: Frame) -> None:
+        """Append a frame to the histories (every step, before `predict`)."""
+        self.history.push(frame)
+
+    def due(self, step: int, onset: bool) -> bool:
+        """Whether `step` is predicted."""
+        return self.choice.model is not None and (onset or step % self.predict_every == 0)
+
+    def predict(
+        self, step: int, targets: Sequence[str], hazards: Sequence[str | None]
+    ) -> StepPredictions | None:
+        """Predict `targets` (on the road now) from the current histories, one batched call.
+
+        Args:
+            step: the current step.
+            targets: SUMO ids.
+            hazards: each target's hazard vehicle in an active event, or None.
+        """
+        import time
+
+        if self.choice.model is None or not targets:
+            return None
+        t0 = time.perf_counter()
+        ids, states, valid, vclass = self.history.history(self.task.stride, self.task.history_steps)
+        row = {v: i for i, v in enumerate(ids)}
+        samples = samples_from_history(
+            ids,
+            states,
+            valid,
+            vclass,
+            [row[t] for t in targets],
+            [row.get(h, -1) if h is not None else -1 for h in hazards],
+            self.lanes,
+            self.task,
+        )
+        pred = self.choice.model.predict(samples.batch(np.arange(len(samples))))
+        traj = pred.trajectories.detach().cpu().numpy().astype(np.float64)
+        prob = pred.probabilities.detach().cpu().numpy().astype(np.float64)
+        head = None
+        if pred.risk is not None:
+            head = pred.risk.detach().cpu().numpy()[..., -1].astype(np.float64)
+        out = StepPredictions(
+            step=step,
+            target_id=list(targets),
+            trajectories=traj,
+            world=pred.world_trajectories(samples.origin),
+            probabilities=prob,
+            origin=samples.origin,
+            risk=head,
+        )
+        for e, t in enumerate(targets):
+            keep = self._recent.setdefault(t, deque(maxlen=WINDOW))
+            keep.append((step, traj[e], prob[e], samples.origin[e]))
+        self.metrics.predicted_steps += 1
+        self.metrics.predictions += len(targets)
+        self.metrics.predict_seconds += time.perf_counter() - t0
+        return out
+
+    def forget(self, alive: set[str]) -> None:
+        """Drop the stored predictions of vehicles no longer on the road."""
+        for vid in [v for v in self._recent if v not in alive]:
+            del self._recent[vid]
+
+    def score(
+        self,
+        event_id: int,
+        frames: Sequence[Frame],
+        target_id: str,
+        trigger_step: int,
+        onset_step: int,
+        collision_time: float | None,
+    ) -> EventScore | None:
+        """Score the predictions of a finished event against its window.
+
+        Args:
+            event_id: the event.
+            frames: its `WINDOW` frames, the onset at `WINDOW_BEFORE`.
+            target_id: its target.
+            trigger_step: the step its hazard was triggered.
+            onset_step: the step of the onset.
+            collision_time: seconds after the onset of the target's contact, None if none.
+
+        Returns:
+            The score (also counted in `metrics`), or None without a predictor.
+        """
+        if self.choice.model is None:
+            return None
+        first = frames[0].step
+        end = onset_step + WINDOW - WINDOW_BEFORE  # first step after the window
+        if collision_time is not None:
+            end = onset_step + round(collision_time / STEP)
+        recent = [r for r in self._recent.get(target_id, ()) if max(trigger_step, first) <= r[0]]
+        made = [r for r in recent if r[0] < end]
+        window = _DenseWindow(frames, target_id)
+        ade = fde = math.nan
+        at_onset = [r for r in recent if r[0] == onset_step]
+        if at_onset:
+            ade, fde = self._onset_errors(window, at_onset[0], onset_step - first)
+        steps = np.array([r[0] for r in made], np.int64)
+        p = np.zeros(len(made))
+        if made:
+            p = self._collision_probability(window, made, first)
+        lead = None
+        warned = np.flatnonzero(p > WARNING_THRESHOLD)
+        if collision_time is not None and warned.size:
+            lead = round((end - int(steps[warned[0]])) * STEP, 10)
+        score = EventScore(
+            event_id=event_id,
+            collision=collision_time is not None,
+            min_ade=ade,
+            min_fde=fde,
+            steps=steps,
+            p_collision=p,
+            lead_time=lead,
+            false_alarm=collision_time is None and bool(warned.size),
+        )
+        self.metrics.add(score)
+        return score
+
+    def _future_index(self, at: int) -> Any:
+        """Window frame indices of the future steps of a prediction made at index `at`."""
+        return at + self.task.future_offset + self.task.stride * np.arange(self.task.future_steps)
+
+    def _onset_errors(
+        self, w: _DenseWindow, made: tuple[int, Any, Any, Any], at: int
+    ) -> tuple[float, float]:
+        _, traj, prob, origin = made
+        idx = self._future_index(at)
+        inside = idx < WINDOW
+        idx = np.minimum(idx, WINDOW - 1)
+        ok = w.valid[0, idx] & inside
+        if not ok.any():
+            return math.nan, math.nan
+        gt = to_agent_frame(np.stack([w.x[0, idx], w.y[0, idx]], axis=-1), origin)
+        top, _ = top_k(traj[None], prob[None], 6)
+        return (
+            float(min_ade(top, gt[None], ok[None])[0]),
+            float(min_fde(top, gt[None], ok[None])[0]),
+        )
+
+    def _collision_probability(
+        self, w: _DenseWindow, made: list[tuple[int, Any, Any, Any]], first: int
+    ) -> Any:
+        task = self.task
+        at = np.array([r[0] - first for r in made], np.int64)
+        idx = at[:, None] + self._future_index(0)[None, :]  # (S, Tf)
+        inside = idx < WINDOW
+        idx = np.minimum(idx, WINDOW - 1)
+        others = np.arange(1, w.x.shape[0])
+        ok = w.valid[others][:, idx] & inside[None]  # (V, S, Tf)
+        origin = np.stack([r[3] for r in made])  # (S, 3)
+        # The nearest `max_others` to the target over each prediction's future, as the
+        # samples of the metrics keep them.
+        gap = np.hypot(w.x[others][:, idx] - w.x[0, idx], w.y[others][:, idx] - w.y[0, idx])
+        near = np.where(ok, gap, np.inf).min(axis=2)  # (V, S)
+        keep = np.argsort(near, axis=0, kind="stable")[: task.max_others]  # (V', S)
+        s_ix = np.arange(len(made))[None, :]
+        sel_ok = ok[keep, s_ix]  # (V', S, Tf)
+        sel = (others[keep][..., None], idx[None])
+        xy = np.stack([w.x[sel], w.y[sel]], axis=-1).transpose(1, 0, 2, 3)  # (S, V', Tf, 2)
+        local = np.stack([to_agent_frame(xy[s], origin[s]) for s in range(len(made))])
+        heading = (w.heading[sel].transpose(1, 0, 2) - origin[:, 2, None, None] + np.pi) % (
+            2 * np.pi
+        ) - np.pi
+        values = {
+            "x": local[..., 0],
+            "y": local[..., 1],
+            "heading": heading,
+            "speed": w.speed[sel].transpose(1, 0, 2),
+            "yaw_rate": w.yaw_rate[sel].transpose(1, 0, 2),
+            "length": w.length[sel].transpose(1, 0, 2),
+            "width": w.width[sel].transpose(1, 0, 2),
+            "mass": np.broadcast_to(w.mass[others][keep].T[..., None], local.shape[:3]),
+        }
+        valid = sel_ok.transpose(1, 0, 2)
+        others_future = OTHERS_LAYOUT.stack(values) * valid[..., None]
+        size = np.tile([w.length[0, at].max(), w.width[0, at].max()], (len(made), 1))
+        return collision_probability(
+            np.stack([r[1] for r in made]),
+            np.stack([r[2] for r in made]),
+            others_future,
+            valid,
+            size,
+            np.full(len(made), w.mass[0]),
+            task,
+        )
+
+
+class _DenseWindow:
+    """An event window's vehicles as `(V, WINDOW)` arrays, the target first."""
+
+    def __init__(self, frames: Sequence[Frame], target_id: str) -> None:
+        ids = sorted({v for f in frames for v in f.vehicle_id} - {target_id})
+        ids = [target_id, *ids]
+        row = {v: i for i, v in enumerate(ids)}
+        shape = (len(ids), len(frames))
+        self.valid = np.zeros(shape, np.bool_)
+        arrays = {name: np.zeros(shape) for name in STATE_FIELDS}
+        vclass = ["passenger"] * len(ids)
+        for j, f in enumerate(frames):
+            r = np.fromiter((row[v] for v in f.vehicle_id), np.int64, len(f))
+            self.valid[r, j] = True
+            for name in STATE_FIELDS:
+                arrays[name][r, j] = getattr(f, name)
+            for i, c in zip(r.tolist(), f.vclass, strict=True):
+                vclass[i] = c
+        self.x, self.y, self.heading = arrays["x"], arrays["y"], arrays["heading"]
+        self.speed = np.maximum(arrays["speed"], 0.0)
+        self.yaw_rate = arrays["yaw_rate"]
+        # An absent vehicle keeps a valid footprint (it is masked out).
+        size = {n: np.where(self.valid, arrays[n], arrays[n].max(axis=1, keepdims=True))
+                for n in ("length", "width")}  # fmt: skip
+        self.length, self.width = size["length"], size["width"]
+        self.mass = np.array([risk.mass_of_vclass(c) for c in vclass])
