@@ -58,7 +58,11 @@ def checkpoint(hazard_run: Path, tmp_path_factory: pytest.TempPathFactory) -> Pa
         hazard_run, tmp_path_factory.mktemp("record_data"), {"train": ids[:6], "val": ids[6:]}
     )
     torch.set_num_threads(1)
-    result = train(data, "risk_aware", "small", tmp_path_factory.mktemp("ckpt"), epochs=1)
+    # 6 training events: 4 endpoint intentions (k-means needs as many distinct endpoints).
+    result = train(
+        data, "risk_aware", "small", tmp_path_factory.mktemp("ckpt"), epochs=1,
+        overrides={"n_end": 4},
+    )  # fmt: skip
     return result.best
 
 
