@@ -541,55 +541,58 @@ def _event_sample(
     risk_in = np.zeros((n_max, len(hist), len(RISK_LAYOUT)), np.float32)
     risk_in[:n] = RISK_LAYOUT.stack(risk_values) * valid_h[..., None]
 
-    # Ground-truth futures of the kept agents.
-    sel_f = np.ix_(rows, fut)
-    valid_f = w.valid[sel_f]
-    xy_f = to_agent_frame(np.stack([w.x[sel_f], w.y[sel_f]], axis=-1), origin)
-    heading_f = w.heading[sel_f] - origin[2]
-    future_values = {
-        "x": xy_f[..., 0],
-        "y": xy_f[..., 1],
-        "vx": w.speed[sel_f] * np.cos(heading_f),
-        "vy": w.speed[sel_f] * np.sin(heading_f),
-    }
     future = np.zeros((n_max, len(fut), len(FUTURE_LAYOUT)), np.float32)
-    future[:n] = FUTURE_LAYOUT.stack(future_values) * valid_f[..., None]
     future_valid = np.zeros((n_max, len(fut)), np.bool_)
-    future_valid[:n] = valid_f
-
-    # The target's future risk against every recorded vehicle's ground-truth future.
-    everyone = np.arange(1, len(w.role), dtype=np.int64)
-    target_f = _reshape(_states(w, rows[:1], fut, masses), (len(fut),))
-    future_feats = risk.risk_features(
-        target_f, _states(w, everyone, fut, masses), valid=w.valid[np.ix_(everyone, fut)]
-    )
-    future_risk = (future_feats.target * valid_f[0, :, None]).astype(np.float32)
-
-    # Every other vehicle's ground-truth future, nearest to the target over the future first.
+    future_risk = np.zeros((len(fut), len(RISK_CHANNELS)), np.float32)
     v_max = task.max_others
-    valid_o = w.valid[np.ix_(everyone, fut)]
-    gap = np.hypot(
-        w.x[np.ix_(everyone, fut)] - w.x[0, fut], w.y[np.ix_(everyone, fut)] - w.y[0, fut]
-    )
-    nearest = np.where(valid_o & valid_f[0], gap, np.inf).min(axis=1)
-    keep = everyone[np.argsort(nearest, kind="stable")][:v_max]
-    keep = keep[np.isfinite(np.sort(nearest, kind="stable")[:v_max])]
-    sel_o = np.ix_(keep, fut)
-    xy_o = to_agent_frame(np.stack([w.x[sel_o], w.y[sel_o]], axis=-1), origin)
-    others_values = {
-        "x": xy_o[..., 0],
-        "y": xy_o[..., 1],
-        "heading": _wrap(w.heading[sel_o] - origin[2]),
-        "speed": w.speed[sel_o],
-        "yaw_rate": w.yaw_rate[sel_o],
-        "length": w.length[sel_o],
-        "width": w.width[sel_o],
-        "mass": np.broadcast_to(masses[keep][:, None], xy_o.shape[:2]),
-    }
     others_future = np.zeros((v_max, len(fut), len(OTHERS_LAYOUT)), np.float32)
-    others_future[: len(keep)] = OTHERS_LAYOUT.stack(others_values) * w.valid[sel_o][..., None]
     others_valid = np.zeros((v_max, len(fut)), np.bool_)
-    others_valid[: len(keep)] = w.valid[sel_o]
+    # Live samples (`samples_from_history`) have no future: everything below would be zeros.
+    if w.valid[:, fut].any():
+        # Ground-truth futures of the kept agents.
+        sel_f = np.ix_(rows, fut)
+        valid_f = w.valid[sel_f]
+        xy_f = to_agent_frame(np.stack([w.x[sel_f], w.y[sel_f]], axis=-1), origin)
+        heading_f = w.heading[sel_f] - origin[2]
+        future_values = {
+            "x": xy_f[..., 0],
+            "y": xy_f[..., 1],
+            "vx": w.speed[sel_f] * np.cos(heading_f),
+            "vy": w.speed[sel_f] * np.sin(heading_f),
+        }
+        future[:n] = FUTURE_LAYOUT.stack(future_values) * valid_f[..., None]
+        future_valid[:n] = valid_f
+
+        # The target's future risk against every recorded vehicle's ground-truth future.
+        everyone = np.arange(1, len(w.role), dtype=np.int64)
+        target_f = _reshape(_states(w, rows[:1], fut, masses), (len(fut),))
+        future_feats = risk.risk_features(
+            target_f, _states(w, everyone, fut, masses), valid=w.valid[np.ix_(everyone, fut)]
+        )
+        future_risk[:] = future_feats.target * valid_f[0, :, None]
+
+        # Every other vehicle's ground-truth future, nearest to the target over the future first.
+        valid_o = w.valid[np.ix_(everyone, fut)]
+        gap = np.hypot(
+            w.x[np.ix_(everyone, fut)] - w.x[0, fut], w.y[np.ix_(everyone, fut)] - w.y[0, fut]
+        )
+        nearest = np.where(valid_o & valid_f[0], gap, np.inf).min(axis=1)
+        keep = everyone[np.argsort(nearest, kind="stable")][:v_max]
+        keep = keep[np.isfinite(np.sort(nearest, kind="stable")[:v_max])]
+        sel_o = np.ix_(keep, fut)
+        xy_o = to_agent_frame(np.stack([w.x[sel_o], w.y[sel_o]], axis=-1), origin)
+        others_values = {
+            "x": xy_o[..., 0],
+            "y": xy_o[..., 1],
+            "heading": _wrap(w.heading[sel_o] - origin[2]),
+            "speed": w.speed[sel_o],
+            "yaw_rate": w.yaw_rate[sel_o],
+            "length": w.length[sel_o],
+            "width": w.width[sel_o],
+            "mass": np.broadcast_to(masses[keep][:, None], xy_o.shape[:2]),
+        }
+        others_future[: len(keep)] = OTHERS_LAYOUT.stack(others_values) * w.valid[sel_o][..., None]
+        others_valid[: len(keep)] = w.valid[sel_o]
 
     map_feats, map_valid = map_polylines(lanes, origin, task)
     return {
@@ -920,3 +923,85 @@ def describe(samples: Samples) -> dict[str, Any]:
         "groups": {g: int(c) for g, c in zip(COLLISION_GROUPS, counts, strict=True)},
         "shapes": {k: list(v.shape[1:]) for k, v in samples.arrays().items()},
     }
+
+
+# ---------------------------------------------------------------- live use
+
+
+LIVE_RADIUS = 100.0
+"""A live sample holds the vehicles within this distance (m) of its target at some history
+step (the 100 m neighbourhood `tracks.parquet` keeps around a target)."""
+
+
+def samples_from_history(
+    vehicle_id: Sequence[str],
+    states: Mapping[str, FloatArray],
+    valid: BoolArray,
+    vclass: Sequence[str],
+    targets: Sequence[int],
+    hazards: Sequence[int],
+    lanes: LanePoints,
+    task: TaskConfig,
+    radius: float = LIVE_RADIUS,
+) -> Samples:
+    """Samples of the present for prediction in the loop: every target predicted from now.
+
+    The conversion `samples_from_tables` makes of an event's window at its onset, for the
+    current moment instead: each target's window holds the vehicles within `radius` of it at
+    some history step (the target first, the others in id order, as the tables give them),
+    their states at the history frames, and no future (every future step invalid, so the
+    future, future risk and `others_*` arrays are empty). Shapes: V vehicles, Th =
+    `task.history_steps`, E targets.
+
+    Args:
+        vehicle_id: SUMO ids `(V,)`.
+        states: the state columns of `tracks.parquet` (`x`, `y`, `heading`, `speed`, `accel`,
+            `yaw_rate`, `length`, `width`), each `(V, Th)`, world frame, SI units, at the
+            history steps of `task` (every `task.stride`-th frame, the last one now).
+        valid: `(V, Th)` the vehicle is on the road at that step.
+        vclass: SUMO vehicle class of each vehicle `(V,)`.
+        targets: row of each target `(E,)`; it must be valid at the last step.
+        hazards: row of each target's hazard vehicle `(E,)`, -1 for none (role `background`
+            for everyone else).
+        lanes: the map, resampled once (`resample_lanes`).
+        task: the sample definition.
+        radius: neighbourhood of a target (m).
+
+    Returns:
+        E samples; `event_id` is the index into `targets`, `group` non-collision.
+
+    Raises:
+        ValueError: shapes disagree, a target is not valid now, or a vehicle class is unknown.
+    """
+    th = task.history_steps
+    v = len(vehicle_id)
+    if valid.shape != (v, th) or any(states[c].shape != (v, th) for c in _STATE_COLUMNS):
+        raise ValueError(f"samples_from_history: states and valid must be ({v}, {th}) arrays")
+    ids = np.asarray(vehicle_id, dtype=object)
+    frames = task.history_frames
+    parts: list[dict[str, AnyArray]] = []
+    for e, (t, h) in enumerate(zip(targets, hazards, strict=True)):
+        if not valid[t, -1]:
+            raise ValueError(f"target {vehicle_id[t]!r} is not on the road now")
+        both = valid & valid[t]
+        gap = np.hypot(states["x"] - states["x"][t], states["y"] - states["y"][t])
+        near = np.flatnonzero((both & (gap <= radius)).any(axis=1))
+        near = near[near != t]
+        near = near[np.argsort(ids[near], kind="stable")]
+        rows = np.concatenate([[t], near]).astype(np.int64)
+        dense: dict[str, FloatArray] = {}
+        for name in _STATE_COLUMNS:
+            a = np.zeros((len(rows), task.n_frames))
+            a[:, frames] = states[name][rows]
+            dense[name] = a
+        ok = np.zeros((len(rows), task.n_frames), np.bool_)
+        ok[:, frames] = valid[rows]
+        for name in ("length", "width"):
+            dense[name] = np.where(ok, dense[name], np.max(dense[name], axis=1, keepdims=True))
+        role = ["target"] + ["hazard" if r == h else "background" for r in rows[1:].tolist()]
+        w = _Window(**dense, valid=ok, role=role, vclass=[vclass[r] for r in rows.tolist()])
+        parts.append(_event_sample(e, None, None, w, lanes, task))
+    if not parts:
+        return empty_samples(task)
+    names = [f.name for f in fields(Samples)]
+    return Samples(**{n: np.stack([p[n] for p in parts]) for n in names})
