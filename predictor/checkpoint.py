@@ -38,8 +38,6 @@ CHECKPOINT_FORMAT = "predictor-checkpoint"
 OPTIMIZER_FORMAT = "predictor-optimizer"
 CHECKPOINT_VERSION = 1
 _MAX_HEADER = 100_000_000
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "risk_aware_small.json"
-"""The shipped checkpoint: the small risk-aware model the loop predicts with by default."""
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 """The checkpoints shipped with the package (`docs/predictor.md` says how they were made)."""
@@ -49,7 +47,7 @@ SHIPPED_CHECKPOINTS: Mapping[str, Path] = {
 }
 """The shipped small checkpoints by model name: the risk-aware model and its MTR baseline."""
 DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINTS["risk_aware"]
-"""The predictor `cosim run` uses unless told otherwise."""
+"""The shipped checkpoint the loop predicts with by default: the small risk-aware model."""
 
 
 @dataclass(frozen=True)
