@@ -466,8 +466,13 @@ class HazardRunner:
 
     def _enough_road(self, vid: str) -> bool:
         base, seconds = ROUTE_LEFT_MARGIN
-        need = base + seconds * float(self.api.vehicle.getSpeed(vid))
-        return route_left(self.api, vid) >= need
+        try:
+            need = base + seconds * float(self.api.vehicle.getSpeed(vid))
+            return route_left(self.api, vid) >= need
+        except TRACI_ERRORS:
+            # Gone from SUMO since this step's frame was taken (a wreck cleared in this step);
+            # the next frame no longer holds it and its slot takes another vehicle.
+            return False
 
     def _start_event(
         self, slot_i: int, slot: TargetSlot, cand: Candidate, frame: Frame, index: dict[str, int]
