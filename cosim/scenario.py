@@ -11,7 +11,7 @@ import contextlib
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -291,7 +291,8 @@ class HazardRunner:
         self._clear_wrecks(frame)
         self._maintain_targets(frame, index)
         for ev in list(self.active):
-            self._update_event(ev, frame, index, tracks)
+            with self._unless_removed():
+                self._update_event(ev, frame, index, tracks)
         if self.summary.steps % self.p.search_every == 0:
             for slot_i, slot in enumerate(self.slots):
                 vid = slot.vehicle_id
@@ -303,9 +304,24 @@ class HazardRunner:
                     slot.seen_since = frame.step
                 # A window needs the target's 5 s of history before the onset.
                 if frame.step - slot.seen_since >= WINDOW_BEFORE:
-                    self._try_trigger(slot_i, slot, frame, index)
+                    with self._unless_removed():
+                        self._try_trigger(slot_i, slot, frame, index)
         for ev in self.active:
             self._command(ev)
+
+    @contextlib.contextmanager
+    def _unless_removed(self) -> Iterator[None]:
+        """Skip the rest of an event's or a target's step if one of its vehicles was removed.
+
+        This step's frame (and `index`) still holds vehicles taken off since it was made
+        (wrecks cleared, crashed vehicles of a finished event); the next frame does not, and
+        the event or slot then handles the vehicle's absence as it does any other's.
+        """
+        try:
+            yield
+        except TRACI_ERRORS:
+            if not self.sim.removed:
+                raise
 
     # -- targets -----------------------------------------------------------------------------
     def _maintain_targets(self, frame: Frame, index: dict[str, int]) -> None:
@@ -466,13 +482,8 @@ class HazardRunner:
 
     def _enough_road(self, vid: str) -> bool:
         base, seconds = ROUTE_LEFT_MARGIN
-        try:
-            need = base + seconds * float(self.api.vehicle.getSpeed(vid))
-            return route_left(self.api, vid) >= need
-        except TRACI_ERRORS:
-            # Gone from SUMO since this step's frame was taken (a wreck cleared in this step);
-            # the next frame no longer holds it and its slot takes another vehicle.
-            return False
+        need = base + seconds * float(self.api.vehicle.getSpeed(vid))
+        return route_left(self.api, vid) >= need
 
     def _start_event(
         self, slot_i: int, slot: TargetSlot, cand: Candidate, frame: Frame, index: dict[str, int]

@@ -183,6 +183,8 @@ class Simulation:
         self._open = False
         self._time = 0.0
         self.lost_vehicles = 0
+        self.removed: set[str] = set()
+        """Vehicles `remove_vehicle` took off since the last `step` (still in its frame)."""
         """Vehicles dropped because SUMO no longer had them on the road (see `step`)."""
         self.kinematics: dict[str, tuple[float, float, float]] = {}
         """(speed, accel, yaw_rate) of vehicles the project drives itself with `moveToXY`, for
@@ -227,12 +229,14 @@ class Simulation:
         """
         self.api.vehicle.unsubscribe(vehicle_id)
         self.api.vehicle.remove(vehicle_id)
+        self.removed.add(vehicle_id)
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self) -> Frame:
         """Advance one step (0.05 s) and return every vehicle's state after it."""
         api = self.api
         api.simulationStep()
+        self.removed = set()
         self.step_index += 1
         sim = api.simulation.getSubscriptionResults()
         for vid in sim[tc.VAR_DEPARTED_VEHICLES_IDS]:
