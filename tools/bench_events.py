@@ -39,6 +39,7 @@ def main() -> None:
         cmd = [
             *pin, sys.executable, "-m", "cosim", "run", "--net", args.net,
             "--hazards", str(args.hazards), "--targets", str(n), "--seed", str(args.seed),
+            "--predictor", "none",
             "--out", str(out),
         ]  # fmt: skip
         t0 = time.perf_counter()

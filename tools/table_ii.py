@@ -39,7 +39,7 @@ PAPER = {
 def run_one(net: str, hazards: int, seed: int, out: Path) -> dict[str, object]:
     cmd = [
         sys.executable, "-m", "cosim", "run", "--net", net, "--hazards", str(hazards),
-        "--seed", str(seed), "--out", str(out),
+        "--seed", str(seed), "--predictor", "none", "--out", str(out),
     ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:

@@ -119,8 +119,9 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
 def test_train_command_writes_checkpoints(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     proc = run_cli(
-        "run", "--net", "urban_intersection", "--hazards", "6", "--seed", "5", "--out", str(run_dir)
-    )
+        "run", "--net", "urban_intersection", "--hazards", "6", "--seed", "5",
+        "--predictor", "none", "--out", str(run_dir),
+    )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "model"
     proc = run_cli(

@@ -128,6 +128,8 @@ def cli_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("hazards")
     proc = run_cli(
         "run",
+        "--predictor",
+        "none",
         "--net",
         "ring_merge",
         "--hazards",
@@ -175,7 +177,17 @@ def test_cli_run_tables_are_consistent(cli_run: Path) -> None:
 @pytest.mark.slow
 def test_same_seed_same_events(cli_run: Path, tmp_path: Path) -> None:
     proc = run_cli(
-        "run", "--net", "ring_merge", "--hazards", "8", "--seed", "3", "--out", str(tmp_path)
+        "run",
+        "--net",
+        "ring_merge",
+        "--hazards",
+        "8",
+        "--seed",
+        "3",
+        "--predictor",
+        "none",
+        "--out",
+        str(tmp_path),
     )
     assert proc.returncode == 0, proc.stderr
     for name in ("events.parquet", "tracks.parquet"):
@@ -202,6 +214,7 @@ def test_no_hazard_possible_stops_with_a_clear_message(tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = run_cli(
         "run", "--net", "highway_merge", "--routes", str(routes), "--hazards", "3",
+        "--predictor", "none",
         "--no-hazard-timeout", "20", "--out", str(out),
     )  # fmt: skip
     assert proc.returncode == 1

@@ -38,6 +38,8 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("predictor_run") / "ring_merge"
     done = run_cli(
         "run",
+        "--predictor",
+        "none",
         "--net",
         "ring_merge",
         "--hazards",
