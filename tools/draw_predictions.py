@@ -5,8 +5,10 @@ more probable, stars at the endpoints) over the scene with the ground truth (the
 of `tools.draw_event`: target red, hazard blue, others purple; history dashed, future
 dotted, footprints at the onset), and under it the risk curves r = R_0 / 999 over the
 future: ground truth red, each mode's (the risk code along the mode) green, the APR head's
-own prediction for the most probable mode dotted. Fig. 9 (`--fig 9`): one scene per risk
-query level, the modes coloured by the level that produced them (light: low, dark: high).
+own prediction for the most probable mode dotted. Fig. 8 (`--fig 8`, several comma-separated
+`--checkpoint`s, `cv` and `ca` allowed): the most probable mode of each model over the same
+scenes. Fig. 9 (`--fig 9`): one scene per risk query level, the modes coloured by the level
+that produced them (light: low, dark: high).
 Everything is drawn in the target's frame at the onset, from the samples alone.
 
     python -m tools.draw_predictions --data DATA --checkpoint runs/train/risk_aware \
@@ -27,7 +29,13 @@ import numpy as np
 import torch
 from matplotlib.axes import Axes
 
-from predictor.evaluation import ModelResult, evaluate_model, load_models, parse_models
+from predictor.evaluation import (
+    ModelResult,
+    common_task,
+    evaluate_model,
+    load_models,
+    parse_models,
+)
 from predictor.features import AGENT_LAYOUT, COLLISION_GROUPS, MAP_LAYOUT, OTHERS_LAYOUT
 from predictor.safety import ground_truth_risk
 from predictor.samples import Samples, load_samples
@@ -151,6 +159,32 @@ def figure_7(
     plt.close(fig)
 
 
+def figure_8(results: list[ModelResult], samples: Samples, scenes: list[int], out: Path,
+             radius: float) -> None:  # fmt: skip
+    """The most probable mode of each model over each scene."""
+    # Not the roles' red, blue and purple.
+    palette = [GREEN, "#ff7f0e", "#8c564b", "#17becf", "#bcbd22", "#e377c2", "#7f7f7f"]
+    colours = [palette[i % len(palette)] for i in range(len(results))]
+    fig, axes = plt.subplots(1, len(scenes), figsize=(5.2 * len(scenes), 3.6), dpi=110,
+                             squeeze=False)  # fmt: skip
+    for c, e in enumerate(scenes):
+        ax = axes[0, c]
+        draw_scene(ax, samples, e, radius)
+        for r, colour in zip(results, colours, strict=True):
+            xy = r.trajectories[e, 0]
+            hit = " (contact)" if r.outcomes.contact[e, 0] else ""
+            ax.plot(xy[:, 0], xy[:, 1], ls="--", color=colour, lw=1.6, zorder=6,
+                    label=f"{r.source.label}{hit}")  # fmt: skip
+            ax.scatter(*xy[-1], marker="*", s=70, color=colour, zorder=7)
+        ax.set_title(_title(samples, e, results[-1]), fontsize=8)
+        ax.legend(fontsize=7, loc="lower left")
+    fig.suptitle("The most probable mode of each model", fontsize=11)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+
+
 def figure_9(r: ModelResult, samples: Samples, out: Path, radius: float) -> None:
     """One scene per risk query level: the scene whose most probable mode came from it."""
     levels = r.source.risk_levels
@@ -191,8 +225,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--split", default="test")
-    parser.add_argument("--checkpoint", required=True, help="a checkpoint (or LABEL=PATH)")
-    parser.add_argument("--fig", choices=("7", "9"), default="7")
+    parser.add_argument(
+        "--checkpoint", required=True, help="a checkpoint or LABEL=PATH (Fig. 8: several)"
+    )
+    parser.add_argument("--fig", choices=("7", "8", "9"), default="7")
     parser.add_argument("--scenes", type=int, default=4, help="Fig. 7: scenes to draw")
     parser.add_argument("--events", help="Fig. 7: comma-separated event ids instead")
     parser.add_argument("--radius", type=float, default=50.0)
@@ -200,20 +236,28 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    (source,) = load_models(parse_models(args.checkpoint))
-    assert source.config is not None
-    samples = load_samples(args.data, args.split, source.config.task, args.cache or True)
+    sources = load_models(parse_models(args.checkpoint))
+    if args.fig != "8" and len(sources) != 1:
+        raise SystemExit(f"--fig {args.fig} draws one model; Fig. 8 compares several")
+    source = sources[-1]
+    task = common_task(sources)
+    samples = load_samples(args.data, args.split, task, args.cache or True)
     if args.events:
         wanted = [int(x) for x in args.events.split(",")]
         scenes = [int(np.flatnonzero(samples.event_id == w)[0]) for w in wanted]
     else:
         scenes = pick_scenes(samples, args.scenes)
-    keep = sorted(set(scenes)) if args.fig == "7" else list(range(len(samples)))
+    keep = sorted(set(scenes)) if args.fig != "9" else list(range(len(samples)))
     subset = samples.subset(np.asarray(keep))
-    result = evaluate_model(source, subset, source.config.task)
+    at = [keep.index(e) for e in scenes]
+    if args.fig == "8":
+        results = [evaluate_model(s, subset, task) for s in sources]
+        figure_8(results, subset, at, args.out, args.radius)
+        print(f"-> {args.out}")
+        return
+    result = evaluate_model(source, subset, task)
     if args.fig == "7":
-        times = source.config.task.future_times
-        figure_7(result, subset, [keep.index(e) for e in scenes], times, args.out, args.radius)
+        figure_7(result, subset, at, task.future_times, args.out, args.radius)
     else:
         figure_9(result, subset, args.out, args.radius)
     print(f"-> {args.out}")
