@@ -12,6 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from predictor.evaluation import (
+    evaluate_model,
     evaluate_models,
     load_models,
     merge_metrics,
@@ -20,6 +21,7 @@ from predictor.evaluation import (
     write_evaluation,
 )
 from predictor.features import COLLISION_GROUPS
+from predictor.samples import load_samples
 from predictor.tables import (
     TABLE_III,
     TABLE_IV,
@@ -219,3 +221,28 @@ def test_the_results_report_is_generated_from_the_metrics_files(
     page.write_text(text.replace("Not written yet.", "Ours wins, narrowly."))
     again = report(tmp_path / "exp", page, None, "python -m tools.experiments report")
     assert again.split(READING_START)[1].split(READING_END)[0].strip() == "Ours wins, narrowly."
+
+
+@pytest.mark.slow
+def test_the_figures_are_drawn(dataset_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
+    from tools.draw_predictions import figure_7, figure_8, figure_9, pick_scenes
+
+    models = load_models(parse_models(f"cv,{checkpoint}"))
+    samples = load_samples(dataset_dir, "train")
+    results = [evaluate_model(m, samples, models[1].config.task) for m in models]  # type: ignore[union-attr]
+    scenes = pick_scenes(samples, 2)
+    assert len(scenes) == 2 and len(set(scenes)) == 2
+    assert (samples.group[scenes[0]] > 0) == bool((samples.group > 0).any())
+    figure_7(results[1], samples, scenes, samples_times(), tmp_path / "f7.png", 50.0)
+    figure_8(results, samples, scenes, tmp_path / "f8.png", 50.0)
+    figure_9(results[1], samples, tmp_path / "f9.png", 50.0)
+    for name in ("f7", "f8", "f9"):
+        assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(SystemExit, match="no risk intention queries"):
+        figure_9(results[0], samples, tmp_path / "cv.png", 50.0)
+
+
+def samples_times() -> np.ndarray:
+    from predictor.config import TaskConfig
+
+    return TaskConfig().future_times
