@@ -150,7 +150,9 @@ def parse_models(spec: str | Sequence[str]) -> list[tuple[str, str]]:
         raise ValueError("no models given: name cv, ca or checkpoints, comma-separated")
     pairs: list[tuple[str, str]] = []
     for token in tokens:
-        label, _, source = token.rpartition("=")
+        label, sep, source = token.partition("=")
+        if not sep or "/" in label:  # no label, or an "=" inside a path
+            label, source = "", token
         if source in PHYSICS_MODELS:
             pairs.append((label or source, source))
             continue
@@ -389,7 +391,12 @@ def evaluate_models(
     if not models:
         raise ValueError("no models to evaluate")
     task = common_task(models)
-    samples = load_samples(data_dir, split, task, cache_dir)
+
+    def loaded(done: int, total: int) -> None:
+        if on_progress is not None:
+            on_progress(f"loading samples: shard {done}/{total}", 0, 1)
+
+    samples = load_samples(data_dir, split, task, cache_dir, on_shard=loaded)
     if len(samples) == 0:
         raise ValueError(f"{data_dir}: the {split!r} split has no samples")
     total = 2 * len(samples) * len(models)

@@ -38,7 +38,7 @@ import hashlib
 import json
 import os
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -853,6 +853,7 @@ def load_samples(
     split: str | None = None,
     task: TaskConfig | None = None,
     cache_dir: Path | str | bool | None = True,
+    on_shard: Callable[[int, int], None] | None = None,
 ) -> Samples:
     """The samples of a dataset folder or a run folder.
 
@@ -862,6 +863,7 @@ def load_samples(
             split 80/10/10 by a hash of the event id (`split_of_event`; no holdout).
         task: the sample definition (default `TaskConfig()`).
         cache_dir: True: `default_cache_dir(data_dir)`; a path; None or False: no cache.
+        on_shard: called as `on_shard(done, total)` after each shard is loaded.
 
     Returns:
         The samples, shard by shard in manifest order, events in table order.
@@ -887,6 +889,8 @@ def load_samples(
             names = source.split_of(samples.event_id)
             samples = samples.subset(np.array([n == split for n in names], dtype=np.bool_))
         parts.append(samples)
+        if on_shard is not None:
+            on_shard(len(parts), len(source.shards))
     return Samples.concat(parts, task)
 
 

@@ -154,6 +154,9 @@ def test_model_lists_that_do_not_resolve(checkpoint: Path, tmp_path: Path) -> No
         parse_models(f"cv,{checkpoint},{checkpoint}")
     with pytest.raises(ValueError, match="no models"):
         parse_models(" , ")
+    odd = tmp_path / "lr=1e-3"
+    shutil.copytree(checkpoint, odd)
+    assert parse_models(str(odd)) == [("lr=1e-3", str(odd / "best.json"))]
     # The same weights, but the JSON says they were trained on another sample definition.
     other = tmp_path / "other"
     shutil.copytree(checkpoint, other)
@@ -166,6 +169,10 @@ def test_model_lists_that_do_not_resolve(checkpoint: Path, tmp_path: Path) -> No
 
 def test_splits_that_cannot_be_evaluated(dataset_dir: Path) -> None:
     models = load_models(parse_models("cv"))
+    seen: list[tuple[str, int, int]] = []
+    evaluate_models(dataset_dir, "val", models, on_progress=lambda *a: seen.append(a))
+    assert seen[0] == ("loading samples: shard 1/1", 0, 1)
+    assert seen[-1] == ("cv: outcomes", 2, 2)  # 1 sample: predicted, then its outcomes
     with pytest.raises(ValueError, match="unknown split 'dev'"):
         evaluate_models(dataset_dir, "dev", models)
     with pytest.raises(ValueError, match="'holdout' split has no samples"):
