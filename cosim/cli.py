@@ -387,6 +387,9 @@ def evaluate_command(
         Path | None, typer.Option(help="Sample cache folder [default: DATA/.predictor_cache].")
     ] = None,
     threads: Annotated[int, typer.Option(help="CPU threads for torch.", min=1)] = 1,
+    device: Annotated[
+        str | None, typer.Option(help="cpu or cuda [default: cuda if available].")
+    ] = None,
 ) -> None:
     """Evaluate models on one split: the paper's classical and safety-critical metrics.
 
@@ -404,12 +407,19 @@ def evaluate_command(
     from predictor.tables import SUMMARY, build_table, group_counts, markdown
 
     torch.set_num_threads(threads)
+    where = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        kind = torch.device(where).type
+    except RuntimeError as err:
+        fail(f"--device {where!r}: {err}", 2)
+    if kind == "cuda" and not torch.cuda.is_available():
+        fail(f"--device {where!r}: no CUDA device here", 2)
     if split not in SPLITS:
         fail(f"unknown split {split!r}; known: {', '.join(SPLITS)}", 2)
     if not data.exists():
         fail(f"{data}: no such dataset or run folder", 2)
     try:
-        sources = load_models(parse_models(models))
+        sources = load_models(parse_models(models), where)
     except ValueError as err:
         fail(str(err), 2)
     columns = (
@@ -428,7 +438,7 @@ def evaluate_command(
         try:
             evaluation = evaluate_models(
                 data, split, sources, cache if cache is not None else True, batch_size,
-                on_progress=progress,
+                where, on_progress=progress,
             )  # fmt: skip
         except ValueError as err:
             fail(str(err))
