@@ -62,7 +62,8 @@ def top_k(
         keep the input order); each row of probabilities sums to 1 (uniform if all are 0).
 
     Raises:
-        ValueError: shapes disagree, k < 1, or a probability is negative or not finite.
+        ValueError: shapes disagree, no mode, k < 1, or a probability is negative or not
+            finite.
     """
     pred = np.asarray(trajectories, dtype=np.float64)
     prob = np.asarray(probabilities, dtype=np.float64)
@@ -73,10 +74,14 @@ def top_k(
         )
     if k < 1:
         raise ValueError(f"k must be >= 1, got {k}")
+    if pred.shape[1] == 0:
+        raise ValueError(f"trajectories need at least one mode, got {pred.shape}")
     if not np.isfinite(prob).all() or (prob < 0).any():
         raise ValueError("probabilities must be finite and >= 0")
     order = np.argsort(-prob, axis=1, kind="stable")[:, :k]
     kept = np.take_along_axis(prob, order, axis=1)
+    # Scaled by the row's largest first: a sum of probabilities near 1.8e308 would overflow.
+    kept = kept / np.where(kept[:, :1] > 0, kept[:, :1], 1.0)
     total = kept.sum(axis=1, keepdims=True)
     kept = np.where(total > 0, kept / np.where(total > 0, total, 1.0), 1.0 / kept.shape[1])
     return np.take_along_axis(pred, order[:, :, None, None], axis=1), kept
@@ -97,7 +102,8 @@ def displacement(
     """
     pred, gt, mask = _check(trajectories, ground_truth, valid)
     err = np.linalg.norm(pred - gt[:, None], axis=-1)  # (N, K, T)
-    ade = (err * mask[:, None]).sum(axis=-1) / mask.sum(axis=1)[:, None]
+    # np.where, not a product: an invalid step may hold anything (NaN marks it missing).
+    ade = np.where(mask[:, None], err, 0.0).sum(axis=-1) / mask.sum(axis=1)[:, None]
     last = mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
     fde = np.take_along_axis(err, last[:, None, None], axis=2)[..., 0]
     return ade, fde

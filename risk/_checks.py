@@ -9,6 +9,18 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
+# The domain of the inputs: far beyond anything physical, and small enough that squared
+# distances, energies (m v^2) and field reaches (D v^E) stay finite in float64. Beyond them
+# the formulas overflow to inf and then to NaN; a ValueError says so instead.
+MAX_COORDINATE = 1.0e7
+"""Largest |x| or |y| (m): 10,000 km, beyond any road network."""
+MAX_SPEED = 1.0e4
+"""Largest speed (m/s), about 30 times the speed of sound."""
+MAX_SIZE = 1.0e4
+"""Largest footprint length or width (m)."""
+MAX_MASS = 1.0e8
+"""Largest mass (kg), a hundred thousand tonnes."""
+
 
 def finite_array(name: str, value: ArrayLike, copy: bool = False) -> FloatArray:
     """`value` as a float64 array (a copy if `copy`); raises ValueError naming `name` if NaN/inf."""
@@ -30,6 +42,11 @@ def require(name: str, array: FloatArray, ok: BoolArray, what: str) -> None:
     if not ok.all():
         first = int(np.flatnonzero(~ok)[0])
         raise ValueError(f"{name} must be {what}; got {array.flat[first]} at flat index {first}")
+
+
+def at_most(name: str, array: FloatArray, limit: float, unit: str) -> None:
+    """Raise ValueError naming `name` where |array| exceeds `limit` (see the MAX_ constants)."""
+    require(name, array, np.abs(array) <= limit, f"at most {limit:g} {unit} in magnitude")
 
 
 def broadcast(names: tuple[str, ...], *arrays: FloatArray) -> tuple[FloatArray, ...]:

@@ -21,7 +21,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from risk._checks import BoolArray, FloatArray, broadcast, finite_array, require
+from risk._checks import (
+    MAX_COORDINATE,
+    MAX_SPEED,
+    BoolArray,
+    FloatArray,
+    at_most,
+    broadcast,
+    finite_array,
+    require,
+)
 from risk.params import DEFAULT_RISK_PARAMS, RiskParams
 
 _SQRT2 = math.sqrt(2.0)
@@ -251,12 +260,16 @@ def drf(
         The DRF, float64 of the broadcast shape. Values below 1e-304 are returned as 0.
 
     Raises:
-        ValueError: an input is NaN or infinite, speed is negative, or shapes do not broadcast.
+        ValueError: an input is NaN or infinite, speed is negative, |x|, |y| or the speed is
+            beyond `risk._checks.MAX_COORDINATE` or `MAX_SPEED`, or shapes do not broadcast.
     """
     names = ("x", "y", "speed", "yaw_rate")
     arrays = [finite_array(n, v) for n, v in zip(names, (x, y, speed, yaw_rate), strict=True)]
     xb, yb, vb, wb = broadcast(names, *arrays)
     require("speed", vb, vb >= 0.0, ">= 0 m/s")
+    at_most("x", xb, MAX_COORDINATE, "m")
+    at_most("y", yb, MAX_COORDINATE, "m")
+    at_most("speed", vb, MAX_SPEED, "m/s")
     shape = xb.shape
     k, s_max = arc_parameters(vb.ravel(), wb.ravel(), params)
     # + 0.0 turns -0.0 into +0.0, so that x = -0.0 counts as s = 0, as in the formula.

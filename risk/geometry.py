@@ -11,7 +11,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from risk._checks import BoolArray, FloatArray, IntArray, finite_array, require
+from risk._checks import (
+    MAX_COORDINATE,
+    MAX_SIZE,
+    MAX_SPEED,
+    BoolArray,
+    FloatArray,
+    IntArray,
+    at_most,
+    finite_array,
+    require,
+)
 
 
 def separating_axes_overlap(
@@ -51,6 +61,8 @@ def _checked_boxes(name: str, boxes: ArrayLike) -> FloatArray:
         )
     require(f"{name} length", array[..., 3], array[..., 3] > 0.0, "> 0 m")
     require(f"{name} width", array[..., 4], array[..., 4] > 0.0, "> 0 m")
+    at_most(f"{name} x, y", array[..., :2], MAX_COORDINATE, "m")
+    at_most(f"{name} length, width", array[..., 3:], MAX_SIZE, "m")
     return array
 
 
@@ -124,8 +136,8 @@ def first_contact(
         relative velocity vector (the paper's "relative collision velocity").
 
     Raises:
-        ValueError: NaN or infinite input, a size not > 0, wrong last axes, no frame axis,
-            or shapes that do not broadcast.
+        ValueError: NaN or infinite input, a size not > 0, a value beyond the `MAX_` limits
+            of `risk._checks`, wrong last axes, no frame axis, or shapes that do not broadcast.
     """
     overlap = boxes_overlap(boxes_a, boxes_b)
     if overlap.ndim == 0:
@@ -134,6 +146,7 @@ def first_contact(
     for name, v in (("velocity_a", va), ("velocity_b", vb)):
         if v.ndim == 0 or v.shape[-1] != 2:
             raise ValueError(f"{name} must have shape (..., T, 2), got {v.shape}")
+        at_most(name, v, MAX_SPEED, "m/s")
     try:
         shape = np.broadcast_shapes(overlap.shape, va.shape[:-1], vb.shape[:-1])
     except ValueError:

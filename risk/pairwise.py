@@ -15,7 +15,17 @@ from typing import Any, TypeVar, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from risk._checks import BoolArray, FloatArray, IntArray, broadcast, finite_array, require
+from risk._checks import (
+    MAX_MASS,
+    MAX_SPEED,
+    BoolArray,
+    FloatArray,
+    IntArray,
+    at_most,
+    broadcast,
+    finite_array,
+    require,
+)
 from risk.field import (
     CurvedArcs,
     arc_parameters,
@@ -87,7 +97,8 @@ def collision_cost(
         The cost, float64 of the broadcast shape (not capped).
 
     Raises:
-        ValueError: NaN or infinite input, out-of-range values, or shapes that do not broadcast.
+        ValueError: NaN or infinite input, out-of-range values (beyond the `MAX_` limits of
+            `risk._checks` too), or shapes that do not broadcast.
     """
     names = ("mass", "speed", "closing_speed")
     m, v, c = broadcast(
@@ -97,6 +108,9 @@ def collision_cost(
     require("mass", m, m > 0.0, "> 0 kg")
     require("speed", v, v >= 0.0, ">= 0 m/s")
     require("closing_speed", c, c >= 0.0, ">= 0 m/s")
+    at_most("mass", m, MAX_MASS, "kg")
+    at_most("speed", v, MAX_SPEED, "m/s")
+    at_most("closing_speed", c, 2 * MAX_SPEED, "m/s")
     return _cost(m, v * v, np.broadcast_to(c * c, m.shape).copy(), params)
 
 

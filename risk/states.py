@@ -7,7 +7,17 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike
 
-from risk._checks import FloatArray, broadcast, finite_array, require
+from risk._checks import (
+    MAX_COORDINATE,
+    MAX_MASS,
+    MAX_SIZE,
+    MAX_SPEED,
+    FloatArray,
+    at_most,
+    broadcast,
+    finite_array,
+    require,
+)
 
 
 @dataclass(frozen=True, init=False)
@@ -29,8 +39,9 @@ class VehicleStates:
         mass: mass (kg), > 0; see `risk.mass_of_vclass`.
 
     Raises:
-        ValueError: a field is NaN or infinite, out of range, or the shapes do not broadcast;
-            the message names the field.
+        ValueError: a field is NaN or infinite, out of range (the `MAX_` limits of
+            `risk._checks` included: beyond them the risk overflows), or the shapes do not
+            broadcast; the message names the field.
     """
 
     x: FloatArray
@@ -60,6 +71,15 @@ class VehicleStates:
         require("speed", checked["speed"], checked["speed"] >= 0.0, ">= 0 m/s")
         for name in ("length", "width", "mass"):
             require(name, checked[name], checked[name] > 0.0, "> 0")
+        for name, limit, unit in (
+            ("x", MAX_COORDINATE, "m"),
+            ("y", MAX_COORDINATE, "m"),
+            ("speed", MAX_SPEED, "m/s"),
+            ("length", MAX_SIZE, "m"),
+            ("width", MAX_SIZE, "m"),
+            ("mass", MAX_MASS, "kg"),
+        ):
+            at_most(name, checked[name], limit, unit)
         for name, array in checked.items():
             object.__setattr__(self, name, array)
 
