@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import Annotated, NoReturn
 
@@ -10,7 +11,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from cosim import nets as netlib
-from cosim.run import OutputError, RunConfig, prepare_output, run
+from cosim.run import OUTPUT_FILES, OutputError, RunConfig, prepare_output, run
+from cosim.simulation import SimulationError
 
 app = typer.Typer(
     help="Safety-critical trajectory data from SUMO, and a risk-aware predictor in the loop.",
@@ -33,6 +35,17 @@ def nets_command() -> None:
     """List the bundled networks with their descriptions."""
     for name in netlib.bundled_names():
         console.print(f"[bold]{name:<20}[/] {netlib.bundled(name).description}", highlight=False)
+
+
+def _discard_outputs(out_dir: Path, created: bool) -> None:
+    """Remove what a run that could not start wrote: the folder if it made it, else its files."""
+    if created:
+        shutil.rmtree(out_dir, ignore_errors=True)
+        return
+    for name in OUTPUT_FILES:
+        (out_dir / name).unlink(missing_ok=True)
+        for tmp in out_dir.glob(f".{name}.*.tmp"):
+            tmp.unlink()
 
 
 def _resolve_net(net: str, routes: Path | None) -> netlib.NetSpec:
@@ -97,6 +110,7 @@ def run_command(
         fail(f"unknown backend {backend!r}: use libsumo or traci", code=2)
     spec = _resolve_net(net, routes)
     out_dir = out if out is not None else Path("runs") / f"{spec.name}-seed{seed}"
+    created = not out_dir.exists()
     try:
         prepare_output(out_dir, overwrite)
     except OutputError as err:
@@ -105,22 +119,30 @@ def run_command(
         try:
             spec = netlib.generate_routes(spec, out_dir, duration or 3600.0, seed)
         except netlib.NetError as err:
+            if created and not any(out_dir.iterdir()):
+                out_dir.rmdir()  # a network SUMO cannot use leaves nothing behind
             fail(str(err))
         console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
     if hazards is not None:
-        _run_hazards(
-            spec,
-            out_dir,
-            hazards,
-            targets,
-            duration,
-            seed,
-            scale,
-            backend,
-            gui,
-            no_hazard_timeout,
-            first_event_id,
-        )
+        try:
+            _run_hazards(
+                spec,
+                out_dir,
+                hazards,
+                targets,
+                duration,
+                seed,
+                scale,
+                backend,
+                gui,
+                no_hazard_timeout,
+                first_event_id,
+            )
+        except SimulationError as err:
+            _discard_outputs(out_dir, created)
+            fail(str(err))
+        except OSError as err:  # a full disk: the files finished before it are kept
+            fail(f"{out_dir}: could not write the run ({err})")
         return
     duration = 600.0 if duration is None else duration
     config = RunConfig(
@@ -143,7 +165,15 @@ def run_command(
         def progress(sim_s: float, wall_s: float) -> None:
             bar.update(task, completed=sim_s, rtf=f"{sim_s / max(wall_s, 1e-9):.1f}x real time")
 
-        summary = run(spec, config, out_dir, progress=progress)
+        try:
+            summary = run(spec, config, out_dir, progress=progress)
+        except SimulationError as err:
+            bar.stop()
+            _discard_outputs(out_dir, created)
+            fail(str(err))
+        except OSError as err:
+            bar.stop()
+            fail(f"{out_dir}: could not write the run ({err})")
         bar.update(task, completed=summary.simulated_time)
     console.print(
         f"{'Interrupted: saved' if summary.interrupted else 'Recorded'} "

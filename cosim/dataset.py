@@ -177,7 +177,8 @@ def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
     env = {**os.environ, PARENT_ENV: str(os.getpid())}
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
     if proc.returncode != 0:
-        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        shutil.rmtree(tmp, ignore_errors=True)  # frees the space a full disk needs
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1].removeprefix("error: ")
         raise DatasetError(f"shard {shard.path} ({shard.net}, seed {shard.seed}) failed: {tail}")
     checksums = {name: sha256(tmp / name) for name in SHARD_FILES}
     write_text_atomic(tmp / CHECKSUMS, json.dumps(checksums, indent=1) + "\n")

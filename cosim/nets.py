@@ -77,7 +77,8 @@ def validate_net_file(path: Path) -> None:
     """Check that `path` is a SUMO network with at least one lane a passenger car may use.
 
     Raises:
-        NetError: missing file, not XML, not a SUMO `<net>`, or no drivable lane.
+        NetError: missing file, not XML, not a SUMO `<net>`, no drivable lane, or a network
+            that SUMO's reader (sumolib) cannot load.
     """
     if not path.is_file():
         raise NetError(f"{path}: no such network file")
@@ -93,6 +94,14 @@ def validate_net_file(path: Path) -> None:
         raise NetError(f"{path}: not valid XML ({err})") from err
     if not drivable:
         raise NetError(f"{path}: the network has no lane a passenger car may drive on")
+    import sumolib
+
+    try:
+        sumolib.net.readNet(str(path), withInternal=True)
+    except Exception as err:  # sumolib raises whatever its SAX handlers hit (KeyError, ...)
+        raise NetError(
+            f"{path}: SUMO's reader cannot load this network ({type(err).__name__}: {err})"
+        ) from err
 
 
 def _lane_allows_passenger(lane: ET.Element) -> bool:

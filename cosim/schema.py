@@ -110,8 +110,9 @@ class AtomicParquetWriter:
     """Write a Parquet table in row groups to a temporary file, renamed into place on close.
 
     Readers never see a half-written file: the final name appears only once the footer is
-    written. Closing after an exception or Ctrl-C still publishes what was written so far
-    (a valid file); only a hard kill leaves the hidden temporary file behind.
+    written and reads back. Closing after an exception or Ctrl-C elsewhere still publishes
+    what was written so far (a valid file); a failed write (a full disk) publishes nothing;
+    only a hard kill leaves the hidden temporary file behind.
     """
 
     def __init__(self, path: Path, schema: pa.Schema) -> None:
@@ -120,6 +121,7 @@ class AtomicParquetWriter:
         self._tmp = _tmp_path(self.path)
         self._writer = pq.ParquetWriter(self._tmp, schema, compression="zstd")
         self.rows = 0
+        self._failed = False
 
     def write(self, columns: Mapping[str, Any], sort_by: Sequence[str] = ()) -> None:
         """Append one row group given as column name -> array-like (all schema columns).
@@ -131,15 +133,40 @@ class AtomicParquetWriter:
         if sort_by:
             table = table.sort_by([(name, "ascending") for name in sort_by])
         if table.num_rows:
-            self._writer.write_table(table)
+            try:
+                self._writer.write_table(table)
+            except BaseException:
+                self._failed = True  # e.g. a full disk: what is on disk is not a table
+                raise
             self.rows += table.num_rows
 
     def close(self) -> None:
-        """Write the footer and rename the file into place (idempotent)."""
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None  # type: ignore[assignment]
-            os.replace(self._tmp, self.path)
+        """Write the footer and rename the file into place (idempotent).
+
+        Only a file whose footer reads back with every row written is published: after a
+        failed write (a full disk) the temporary file is removed instead.
+
+        Raises:
+            OSError: the footer could not be written or does not read back.
+        """
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+            if not self._failed:
+                rows = pq.read_metadata(self._tmp).num_rows
+                if rows != self.rows:
+                    raise OSError(f"{self.path}: {rows} of {self.rows} rows read back")
+        except (OSError, pa.ArrowException) as err:
+            self._tmp.unlink(missing_ok=True)
+            if self._failed:
+                return  # the write's own error is on its way up
+            raise OSError(f"{self.path}: could not be completed ({err})") from err
+        if self._failed:
+            self._tmp.unlink(missing_ok=True)
+            return
+        os.replace(self._tmp, self.path)
 
     def __enter__(self) -> AtomicParquetWriter:
         return self
@@ -154,18 +181,26 @@ class AtomicParquetWriter:
 
 
 def write_table(path: Path, table: pa.Table) -> None:
-    """Write a whole table atomically (temporary file, then rename)."""
+    """Write a whole table atomically (temporary file, then rename; removed if writing fails)."""
     path = Path(path)
     tmp = _tmp_path(path)
-    pq.write_table(table, tmp, compression="zstd")
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write a text file atomically (temporary file, then rename)."""
+    """Write a text file atomically (temporary file, then rename; removed if writing fails)."""
     path = Path(path)
     tmp = _tmp_path(path)
-    tmp.write_text(text)
+    try:
+        tmp.write_text(text)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import shutil
+import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +33,26 @@ INVALID_COORDINATE = -1e9
 """Below this a coordinate is SUMO's invalid value (-2^30), not a position."""
 TRACI_ERRORS = (libsumo.TraCIException, traci.TraCIException)
 """What libsumo and TraCI raise when SUMO refuses a command."""
+
+
+class SimulationError(RuntimeError):
+    """SUMO would not start: a network or route file it cannot load; the message says why."""
+
+
+def sumo_error(command: Sequence[str]) -> str:
+    """SUMO's own first error line for `command` (run once more, loading only), or ''.
+
+    libsumo reports a failed start as "Process Error"; the reason is what SUMO prints.
+    """
+    try:
+        proc = subprocess.run(
+            [*command, "--end", "0"], capture_output=True, text=True, timeout=120, check=False
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    lines = (proc.stderr + proc.stdout).splitlines()
+    return next((ln.strip() for ln in lines if ln.startswith("Error")), "")
+
 
 _VEHICLE_VARS = (
     tc.VAR_POSITION,
@@ -191,8 +212,16 @@ class Simulation:
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
-        """Start SUMO and subscribe to the simulation-wide variables."""
-        self.api.start(self.command)
+        """Start SUMO and subscribe to the simulation-wide variables.
+
+        Raises:
+            SimulationError: SUMO would not start (its error names the file and the problem).
+        """
+        try:
+            self.api.start(self.command)
+        except (*TRACI_ERRORS, traci.FatalTraCIError) as err:
+            reason = sumo_error(self.command) or f"{type(err).__name__}: {err}"
+            raise SimulationError(f"{self.net.net_file}: SUMO would not start ({reason})") from err
         self._open = True
         self.api.simulation.subscribe(_SIM_VARS)
 

@@ -38,6 +38,7 @@ import hashlib
 import json
 import os
 import warnings
+import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -813,6 +814,21 @@ def _cache_name(shard: Shard, key: str) -> str:
     return f"{safe}-{key[:20]}.npz"
 
 
+def _read_table(path: Path, columns: Sequence[str]) -> pa.Table:
+    """The `columns` of a Parquet file; ValueError naming the file and the problem."""
+    try:
+        schema = pq.read_schema(path)
+        missing = [c for c in columns if c not in schema.names]
+        if missing:
+            raise ValueError(
+                f"{path}: not the expected table, missing columns {', '.join(missing)}"
+            )
+        return pq.read_table(path, columns=list(columns))
+    except (OSError, pa.ArrowException) as err:
+        problem = (str(err).splitlines() or [type(err).__name__])[0]
+        raise ValueError(f"{path}: not a readable Parquet table ({problem})") from err
+
+
 def load_shard(shard: Shard, task: TaskConfig, cache_dir: Path | None) -> Samples:
     """The samples of one run folder, from the cache when its key matches.
 
@@ -823,14 +839,18 @@ def load_shard(shard: Shard, task: TaskConfig, cache_dir: Path | None) -> Sample
     key = _shard_key(shard, task)
     path = None if cache_dir is None else cache_dir / _cache_name(shard, key)
     if path is not None and path.is_file():
-        with np.load(path, allow_pickle=False) as data:
-            return Samples(**{f.name: data[f.name] for f in fields(Samples)})
-    samples = samples_from_tables(
-        pq.read_table(shard.path / "events.parquet", columns=list(EVENT_COLUMNS)),
-        pq.read_table(shard.path / "tracks.parquet", columns=list(TRACK_COLUMNS)),
-        pq.read_table(shard.path / "lanes.parquet", columns=list(LANE_COLUMNS)),
-        task,
-    )
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return Samples(**{f.name: data[f.name] for f in fields(Samples)})
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+            warnings.warn(f"{path}: unreadable cache, converting again ({err})", stacklevel=2)
+    events = _read_table(shard.path / "events.parquet", EVENT_COLUMNS)
+    tracks = _read_table(shard.path / "tracks.parquet", TRACK_COLUMNS)
+    lanes = _read_table(shard.path / "lanes.parquet", LANE_COLUMNS)
+    try:
+        samples = samples_from_tables(events, tracks, lanes, task)
+    except ValueError as err:
+        raise ValueError(f"{shard.path}: {err}") from err
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -201,8 +201,6 @@ def train(
     config = model_config(model_name, config_name, **dict(overrides or {}))
     dev = torch.device(device) if device is not None else default_device()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _finish_epoch_files(out)
     cache: Path | None
     if cache_dir is True:
         cache = default_cache_dir(data_dir)
@@ -217,6 +215,8 @@ def train(
             f"{data_dir}: {len(train_set)} training and {len(val_set)} validation samples; "
             "both splits must be non-empty"
         )
+    out.mkdir(parents=True, exist_ok=True)  # only once the data loaded: bad data touches nothing
+    _finish_epoch_files(out)
 
     torch.manual_seed(seed)
     points = None

@@ -1,0 +1,182 @@
+"""Bad input on purpose: networks SUMO cannot use, a disk that fills up, files that fail to write,
+and no code path that unpickles. Each: a one-line error naming the file, a non-zero exit, and
+nothing else touched."""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from cosim.dataset import shard_problem
+from cosim.schema import EVENTS, AtomicParquetWriter
+from tests.conftest import ROOT, run_cli
+
+SOURCES = ("cosim", "predictor", "risk", "tools")
+"""The packages whose code runs on users' files (the tests make pickles on purpose)."""
+PICKLING_MODULES = {"pickle", "cPickle", "_pickle", "dill", "cloudpickle", "joblib", "shelve"}
+
+
+def error_line(stderr: str) -> str:
+    """The one `error:` line of a failed command (a progress bar may precede it)."""
+    lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    return lines[0]
+
+
+def _keyword(call: ast.Call, name: str) -> object:
+    for kw in call.keywords:
+        if kw.arg == name:
+            return kw.value.value if isinstance(kw.value, ast.Constant) else kw.value
+    return None
+
+
+def unpickling(source: str, where: str) -> list[str]:
+    """The places in `source` that import a pickling module or load a pickle."""
+    problems = []
+    for node in ast.walk(ast.parse(source, where)):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            names += [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            hit = {n.split(".")[0] for n in names} & PICKLING_MODULES
+            if hit:
+                problems.append(f"{where}:{node.lineno} imports {', '.join(sorted(hit))}")
+        if not isinstance(node, ast.Call) or not isinstance(node.func, ast.Attribute):
+            continue
+        owner, name = ast.unparse(node.func.value), node.func.attr
+        if owner == "torch" and name == "load" and _keyword(node, "weights_only") is not True:
+            problems.append(f"{where}:{node.lineno} torch.load without weights_only=True")
+        if owner in ("np", "numpy") and name == "load" and _keyword(node, "allow_pickle"):
+            problems.append(f"{where}:{node.lineno} np.load with allow_pickle")
+        if name == "read_pickle" or (owner == "torch.jit" and name == "load"):
+            problems.append(f"{where}:{node.lineno} {owner}.{name}")
+    return problems
+
+
+def test_no_code_path_deserialises_pickles() -> None:
+    problems = []
+    for package in SOURCES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            problems += unpickling(path.read_text(), str(path.relative_to(ROOT)))
+    assert not problems, problems
+
+
+def test_the_pickle_check_finds_what_it_looks_for() -> None:
+    code = (
+        "import pickle\nfrom joblib import load\nimport torch\nimport numpy as np\n"
+        "torch.load('m.pt')\ntorch.load('m.pt', weights_only=False)\n"
+        "torch.load('m.pt', weights_only=True)\nnp.load('a.npy', allow_pickle=True)\n"
+        "np.load('a.npz')\n"
+    )
+    assert [p.split(" ", 1)[0] for p in unpickling(code, "x.py")] == [
+        "x.py:1", "x.py:2", "x.py:5", "x.py:6", "x.py:8",
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        # Valid XML, a <net> with a passenger lane, but not what SUMO's reader accepts.
+        ('<net><edge id="e"><lane id="e_0" length="10" shape="0,0 10,0"/></edge></net>',
+         "SUMO's reader cannot load this network"),
+        # sumolib reads it; SUMO refuses it (an edge to a junction that does not exist).
+        ('<net version="1.20"><location netOffset="0,0" convBoundary="0,0,10,0" '
+         'origBoundary="0,0,10,0" projParameter="!"/><edge id="e" from="a" to="b">'
+         '<lane id="e_0" index="0" speed="10" length="10" shape="0,0 10,0"/></edge>'
+         '<junction id="a" type="dead_end" x="0" y="0" incLanes="" intLanes="" shape="0,0"/>'
+         "</net>", "Unknown to-node 'b'"),
+    ],
+)  # fmt: skip
+@pytest.mark.parametrize("hazards", [[], ["--hazards", "2"]])
+def test_a_network_sumo_cannot_use_is_a_one_line_error(
+    tmp_path: Path, content: str, problem: str, hazards: list[str]
+) -> None:
+    net = tmp_path / "odd.net.xml"
+    net.write_text(content)
+    routes = tmp_path / "r.rou.xml"
+    routes.write_text('<routes><vehicle id="a" depart="0"><route edges="e"/></vehicle></routes>')
+    out = tmp_path / "o"
+    proc = run_cli("run", "--net", str(net), "--routes", str(routes), "--duration", "5",
+                   *hazards, "--out", str(out))  # fmt: skip
+    assert proc.returncode == 1
+    line = error_line(proc.stderr)
+    assert problem in line and str(net) in line
+    assert not out.exists()  # nothing written
+
+
+def test_a_failed_write_publishes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "events.parquet"
+    writer = AtomicParquetWriter(path, EVENTS)
+
+    def full_disk(table: pa.Table) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(writer._writer, "write_table", full_disk)
+    row = {f.name: [None] for f in EVENTS}
+    row.update(event_id=[1], net=["n"], seed=[0], target_id=["t"], hazard_id=["h"],
+               conflict_type=["rear_end"], onset_time=[1.0], collision=[False],
+               maneuver=["none"], driver_profile=["average"])  # fmt: skip
+    with pytest.raises(OSError, match="No space"):
+        writer.write(row)
+    writer.close()  # the error is the write's; close removes the half-written file
+    assert not path.exists() and not list(tmp_path.iterdir())
+
+
+def _fsize_limit(limit: int) -> None:
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
+@pytest.mark.slow
+def test_a_file_size_limit_mid_run_is_a_clear_error(tmp_path: Path) -> None:
+    # RLIMIT_FSIZE (no root needed): lanes.parquet (4 kB) fits, tracks.parquet (~190 kB) not.
+    out = tmp_path / "o"
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim", "run", "--net", "highway_merge", "--hazards", "3",
+         "--seed", "2", "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
+        preexec_fn=lambda: _fsize_limit(50_000),
+    )  # fmt: skip
+    assert proc.returncode == 1
+    line = error_line(proc.stderr)
+    assert str(out) in line and "File too large" in line
+    assert pq.read_table(out / "lanes.parquet").num_rows > 0  # the earlier file is intact
+    assert not (out / "tracks.parquet").exists() and not (out / "run.json").exists()
+    assert not list(out.glob(".*.tmp"))
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> object:
+    """A 180 kB tmpfs: room for one 2-event shard of highway_merge (~120 kB), not two."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=180k", "tmpfs", str(mount)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({done.stderr.strip()}); see the RLIMIT test")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=False)
+
+
+@pytest.mark.slow
+def test_a_disk_that_fills_during_a_dataset_keeps_the_shards_before(small_disk: Path) -> None:
+    out = small_disk / "ds"
+    proc = run_cli("dataset", "--out", str(out), "--nets", "highway_merge", "--events", "4",
+                   "--events-per-shard", "2", "--workers", "1")  # fmt: skip
+    assert proc.returncode == 1
+    line = error_line(proc.stderr)
+    assert "shard_0001" in line and "No space left on device" in line
+    assert shard_problem(out / "shard_0000") is None  # complete, checksums verified
+    assert not (out / "shard_0001").exists() and not (out / "manifest.json").exists()
+    assert not list(out.glob(".*.tmp"))  # the failed shard's files are gone: space freed
+    assert json.loads((out / "shard_0000" / "run.json").read_text())["summary"]["events"] == 2
+    assert os.statvfs(small_disk).f_bfree > 0
