@@ -222,7 +222,6 @@ def train(
     points = None
     if model_name in INTENTION_MODELS:
         points = dataset_intentions(train_set, config.n_end, seed, cache)
-        save_intentions(out / "intentions.json", points, {"k": config.n_end, "seed": seed})
     model = build_model(model_name, config, points).to(dev)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
     trainable: TrainableModel = model  # type: ignore[assignment]
@@ -247,6 +246,8 @@ def train(
         history = list(info.meta.get("history", []))
         best_epoch = int(state["best_epoch"])
         best_metric = float(state["best_metric"])
+    if points is not None:  # after the resume checks: a refused resume touches nothing
+        save_intentions(out / "intentions.json", points, {"k": config.n_end, "seed": seed})
 
     for epoch in range(start, epochs):
         t0 = time.perf_counter()
