@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -14,7 +15,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from cosim import nets as netlib
-from cosim.run import OutputError, RunConfig, prepare_output, run
+from cosim.run import OUTPUT_FILES, OutputError, RunConfig, prepare_output, run
+from cosim.simulation import SimulationError
 
 if TYPE_CHECKING:
     from cosim.live import PredictorChoice
@@ -42,6 +44,17 @@ def nets_command() -> None:
     """List the bundled networks with their descriptions."""
     for name in netlib.bundled_names():
         console.print(f"[bold]{name:<20}[/] {netlib.bundled(name).description}", highlight=False)
+
+
+def _discard_outputs(out_dir: Path, created: bool) -> None:
+    """Remove what a run that could not start wrote: the folder if it made it, else its files."""
+    if created:
+        shutil.rmtree(out_dir, ignore_errors=True)
+        return
+    for name in OUTPUT_FILES:
+        (out_dir / name).unlink(missing_ok=True)
+        for tmp in out_dir.glob(f".{name}.*.tmp"):
+            tmp.unlink()
 
 
 def _resolve_net(net: str, routes: Path | None) -> netlib.NetSpec:
@@ -240,6 +253,7 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
         if choice.warning is not None:
             err_console.print(f"[bold yellow]warning:[/] {choice.warning}", highlight=False)
     out_dir = out if out is not None else Path("runs") / f"{spec.name}-seed{opts.seed}"
+    created = not out_dir.exists()
     try:
         prepare_output(out_dir, opts.overwrite)
     except OutputError as err:
@@ -248,6 +262,8 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
         try:
             spec = netlib.generate_routes(spec, out_dir, opts.duration or 3600.0, opts.seed)
         except netlib.NetError as err:
+            if created and not any(out_dir.iterdir()):
+                out_dir.rmdir()  # a network SUMO cannot use leaves nothing behind
             fail(str(err))
         console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
     recording = None
@@ -258,11 +274,17 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
         recording = RerunRecording(
             rrd, f"{spec.name}-seed{opts.seed}", lanes_table(spec.net_file, spec.name)
         )
-    if opts.hazards is not None:
-        assert choice is not None
-        _run_hazards(spec, out_dir, opts, choice, recording)
-    else:
-        _run_free(spec, out_dir, opts, recording)
+    try:
+        if opts.hazards is not None:
+            assert choice is not None
+            _run_hazards(spec, out_dir, opts, choice, recording)
+        else:
+            _run_free(spec, out_dir, opts, recording)
+    except SimulationError as err:
+        _discard_outputs(out_dir, created)
+        fail(str(err))
+    except OSError as err:  # a full disk: the files finished before it are kept
+        fail(f"{out_dir}: could not write the run ({err})")
     if rrd is not None:
         console.print(f"Recording -> {rrd} (replay: cosim view {rrd})", highlight=False)
 

@@ -205,8 +205,6 @@ def train(
     config = model_config(model_name, config_name, **dict(overrides or {}))
     dev = torch.device(device) if device is not None else default_device()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _finish_epoch_files(out)
     cache: Path | None
     if cache_dir is True:
         cache = default_cache_dir(data_dir)
@@ -234,12 +232,13 @@ def train(
             f"{data_dir}: {len(train_set)} training and {len(val_set)} validation samples; "
             "both splits must be non-empty"
         )
+    out.mkdir(parents=True, exist_ok=True)  # only once the data loaded: bad data touches nothing
+    _finish_epoch_files(out)
 
     torch.manual_seed(seed)
     points = None
     if model_name in INTENTION_MODELS:
         points = dataset_intentions(train_set, config.n_end, seed, cache)
-        save_intentions(out / "intentions.json", points, {"k": config.n_end, "seed": seed})
     model = build_model(model_name, config, points).to(dev)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
     trainable: TrainableModel = model  # type: ignore[assignment]
@@ -264,6 +263,8 @@ def train(
         history = list(info.meta.get("history", []))
         best_epoch = int(state["best_epoch"])
         best_metric = float(state["best_metric"])
+    if points is not None:  # after the resume checks: a refused resume touches nothing
+        save_intentions(out / "intentions.json", points, {"k": config.n_end, "seed": seed})
 
     for epoch in range(start, epochs):
         t0 = time.perf_counter()
