@@ -4,7 +4,11 @@ VENV := .venv
 BIN := $(VENV)/bin
 ARGS ?= --net ring_merge --hazards 50 --seed 1 --out runs/ring_merge --overwrite
 
-.PHONY: venv run test lint
+# The shipped checkpoints (docs/predictor.md): the dataset, both trainings, the copies.
+DATA ?= runs/ds5k
+TRAIN_ARGS ?= --config small --epochs 8 --lr 1e-3 --batch-size 32 --before-onset 20,40 --seed 0
+
+.PHONY: venv run test lint checkpoints
 
 $(BIN)/cosim: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -26,3 +30,10 @@ lint: venv
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+
+checkpoints: venv
+	$(BIN)/cosim dataset --events 5000 --workers 2 --targets 8 --seed 0 --out $(DATA)
+	$(BIN)/cosim train --data $(DATA) --model risk_aware $(TRAIN_ARGS) --out runs/train/risk_aware
+	$(BIN)/cosim train --data $(DATA) --model mtr $(TRAIN_ARGS) --out runs/train/mtr
+	$(BIN)/python -m tools.ship_checkpoint runs/train/risk_aware/best.json --data $(DATA)
+	$(BIN)/python -m tools.ship_checkpoint runs/train/mtr/best.json --data $(DATA)

@@ -1,9 +1,14 @@
 """Measure the achieved event mix against the paper's Table II on the bundled networks.
 
 Runs `cosim run --hazards N` on each network (one process each, in parallel up to --workers),
-sums the run summaries and writes docs/table_ii.md with the shares beside the paper's.
+or reads the shards of a dataset made by `cosim dataset` (`--data`), sums the run summaries per
+network and writes docs/table_ii.md with the shares beside the paper's.
 
     python -m tools.table_ii [--hazards 100] [--nets ring_merge,highway_merge,...] [--workers 2]
+    python -m tools.table_ii --data runs/ds5k
+
+The paper's conflict mix holds "where the net has an on-ramp" (the issue's wording): its `all`
+column is over the networks with an on-ramp only; the other blocks are over every network.
 """
 
 from __future__ import annotations
@@ -48,18 +53,51 @@ def run_one(net: str, hazards: int, seed: int, out: Path) -> dict[str, object]:
     return summary
 
 
+def from_dataset(data: Path) -> dict[str, dict[str, object]]:
+    """The run summaries of a dataset's shards, summed per network."""
+    manifest = json.loads((data / "manifest.json").read_text())
+    out: dict[str, dict[str, object]] = {}
+    for shard in manifest["shards"]:
+        summary = json.loads((data / shard["path"] / "run.json").read_text())["summary"]
+        total = out.setdefault(shard["net"], {})
+        for key, value in summary.items():
+            if isinstance(value, dict):
+                into = total.setdefault(key, {})
+                assert isinstance(into, dict)
+                for k, v in value.items():
+                    into[k] = into.get(k, 0) + v
+            elif isinstance(value, bool):
+                total[key] = value
+            elif isinstance(value, int | float):
+                total[key] = total.get(key, 0) + value  # type: ignore[operator]
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hazards", type=int, default=100, help="events per network")
     parser.add_argument("--nets", default=",".join(bundled_names()))
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--data", type=Path, help="a dataset folder instead of new runs")
     args = parser.parse_args()
-    nets = args.nets.split(",")
-    tmp = Path(tempfile.mkdtemp(prefix="table_ii_"))
-    with ThreadPoolExecutor(args.workers) as pool:
-        futures = {n: pool.submit(run_one, n, args.hazards, args.seed, tmp / n) for n in nets}
-        summaries = {n: f.result() for n, f in futures.items()}
+    if args.data:
+        summaries = from_dataset(args.data)
+        nets = sorted(summaries)
+        command = f"python -m tools.table_ii --data {args.data}"
+        source = f"the {sum(int(s['events']) for s in summaries.values())} events of the dataset"  # type: ignore[call-overload]
+    else:
+        nets = args.nets.split(",")
+        tmp = Path(tempfile.mkdtemp(prefix="table_ii_"))
+        with ThreadPoolExecutor(args.workers) as pool:
+            futures = {n: pool.submit(run_one, n, args.hazards, args.seed, tmp / n) for n in nets}
+            summaries = {n: f.result() for n, f in futures.items()}
+        command = (
+            f"python -m tools.table_ii --hazards {args.hazards} --nets {args.nets} "
+            f"--seed {args.seed}"
+        )
+        source = f"one `cosim run --hazards {args.hazards} --seed {args.seed}` per network"
+    ramp_nets = [n for n in nets if summaries[n].get("merges_possible")]
     keys = {
         "conflict": ("by_conflict", CONFLICT_TYPES),
         "collision": ("by_collision", COLLISION_BINS),
@@ -68,9 +106,7 @@ def main() -> None:
     lines = [
         "# Event mix against the paper's Table II",
         "",
-        f"Command: `python -m tools.table_ii --hazards {args.hazards} --nets {args.nets} "
-        f"--seed {args.seed}` (one `cosim run --hazards {args.hazards} --seed {args.seed}` per "
-        "network, default settings).",
+        f"Command: `{command}` ({source}, default settings).",
         "",
     ]
     worst = 0.0
@@ -78,10 +114,15 @@ def main() -> None:
         lines += [f"## {block}", "", "| | " + " | ".join(nets) + " | all | paper | gap (pp) |"]
         lines.append("|---" * (len(nets) + 4) + "|")
         totals = {n: sum(summaries[n][field].values()) for n in nets}  # type: ignore[attr-defined]
-        grand = sum(totals.values())
+        over = ramp_nets if block == "conflict" and ramp_nets else nets
+        grand = sum(totals[n] for n in over)
         for name in names:
             counts = [summaries[n][field].get(name, 0) for n in nets]  # type: ignore[attr-defined]
-            share_all = 100.0 * sum(counts) / max(grand, 1)
+            share_all = (
+                100.0
+                * sum(c for c, n in zip(counts, nets, strict=True) if n in over)
+                / max(grand, 1)
+            )
             paper = PAPER[block].get(name, 0)
             worst = max(worst, abs(share_all - paper))
             cells = [
@@ -96,7 +137,9 @@ def main() -> None:
     lines += [
         f"Largest gap to the paper: {worst:.1f} percentage points (goal: within 10).",
         "",
-        "Merges exist only where a network has an on-ramp (`ring_merge`, `highway_merge`); "
+        "Merges exist only where a network has an on-ramp "
+        f"({', '.join(f'`{n}`' for n in ramp_nets)}): the conflict block's `all` is over those "
+        "networks, as the paper's mix is; "
         "`none` is a manoeuvre the paper does not list: the target neither braked nor steered "
         "noticeably (e.g. it was hit before its reaction time had passed).",
         "",
