@@ -61,14 +61,9 @@ def footprints(
     x: Any, y: Any, heading: Any, length: Any, width: Any
 ) -> np.ndarray[Any, np.dtype[np.float32]]:
     """Closed footprint outlines `(N, 5, 2)` (y negated for the y-down view) from `(N,)` each."""
-    c, s = np.cos(heading), np.sin(heading)
-    hl, hw = 0.5 * length, 0.5 * width
-    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 1]], np.float64)
-    dx = corners[None, :, 0] * hl[:, None]
-    dy = corners[None, :, 1] * hw[:, None]
-    px = x[:, None] + c[:, None] * dx - s[:, None] * dy
-    py = y[:, None] + s[:, None] * dx + c[:, None] * dy
-    return np.stack([px, -py], axis=-1).astype(np.float32)
+    outline = risk.footprint_outline(x, y, heading, length, width)
+    outline[..., 1] *= -1.0
+    return outline.astype(np.float32)
 
 
 def blueprint() -> rrb.Blueprint:

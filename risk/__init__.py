@@ -5,7 +5,7 @@ counter-clockwise); target frame = origin at the target's centre, x forward, y l
 """
 
 from risk.field import drf
-from risk.geometry import FirstContact, boxes_overlap, first_contact
+from risk.geometry import FirstContact, boxes_overlap, first_contact, footprint_outline
 from risk.pairwise import (
     PairwiseRisk,
     RiskFeatures,
@@ -30,6 +30,7 @@ __all__ = [
     "drf",
     "features_from_risk",
     "first_contact",
+    "footprint_outline",
     "mass_of_vclass",
     "pairwise_risk",
     "risk_features",

@@ -23,6 +23,29 @@ from risk._checks import (
     require,
 )
 
+_OUTLINE = np.array([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5], [0.5, 0.5]])
+"""A footprint's corners in units of (length, width): front left, rear left, rear right,
+front right, and front left again to close the outline."""
+
+
+def footprint_outline(
+    x: ArrayLike, y: ArrayLike, heading: ArrayLike, length: ArrayLike, width: ArrayLike
+) -> FloatArray:
+    """Closed outlines `(..., 5, 2)` (m) of boxes given as broadcastable `(...)` arrays.
+
+    The four corners of each rectangle and the first again, for drawing (no checks).
+    """
+    x, y, h, ln, wd = np.broadcast_arrays(
+        *(np.asarray(a, np.float64) for a in (x, y, heading, length, width))
+    )
+    c, s = np.cos(h)[..., None], np.sin(h)[..., None]
+    dx = _OUTLINE[:, 0] * ln[..., None]
+    dy = _OUTLINE[:, 1] * wd[..., None]
+    out: FloatArray = np.stack(
+        [x[..., None] + c * dx - s * dy, y[..., None] + s * dx + c * dy], axis=-1
+    )
+    return out
+
 
 def separating_axes_overlap(
     dx: FloatArray | float,

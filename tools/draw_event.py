@@ -22,17 +22,9 @@ import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+import risk
+
 COLOURS = {"target": "#d62728", "hazard": "#1f5bd6", "background": "#8e44ad"}
-
-
-def footprint(x: float, y: float, h: float, length: float, width: float) -> np.ndarray:
-    """Closed outline (5, 2) of an oriented rectangle."""
-    c, s = math.cos(h), math.sin(h)
-    corners = np.array([[0.5, 0.5], [0.5, -0.5], [-0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
-    local = corners * [length, width]
-    return np.stack(
-        [x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]], 1
-    )
 
 
 def draw(run: Path, event_id: int, out: Path, radius: float = 60.0) -> None:
@@ -79,7 +71,7 @@ def draw(run: Path, event_id: int, out: Path, radius: float = 60.0) -> None:
             i = int(np.flatnonzero(f == 100)[0])
             k = np.flatnonzero(sel)[order][i]
             h = rows["heading"][k] - at["heading"]
-            box = footprint(x[i], y[i], h, rows["length"][k], rows["width"][k])
+            box = risk.footprint_outline(x[i], y[i], h, rows["length"][k], rows["width"][k])
             ax.fill(box[:, 0], box[:, 1], color=colour, alpha=0.85, zorder=z + 1)
     ax.set_xlim(cx - radius, cx + 1.6 * radius)
     ax.set_ylim(cy - 0.45 * radius, cy + 0.45 * radius)

@@ -250,3 +250,17 @@ def test_first_contact_rejects_bad_velocity() -> None:
         risk.first_contact(a, b, va[:, :1], vb)
     with pytest.raises(ValueError, match="frame axis"):
         risk.first_contact(a[0], b[0], va[0], vb[0])
+
+
+def test_footprint_outline_corners_and_shape() -> None:
+    # A 4 x 2 m box at (10, 5) heading +90 deg: length along +y, width along -x/+x.
+    outline = risk.footprint_outline(10.0, 5.0, np.pi / 2, 4.0, 2.0)
+    assert outline.shape == (5, 2)
+    np.testing.assert_allclose(outline[0], outline[-1])
+    np.testing.assert_allclose(
+        sorted(map(tuple, np.round(outline[:4], 9))), [(9, 3), (9, 7), (11, 3), (11, 7)]
+    )
+    # Front left is first: ahead along the heading (+y) and to its left (-x).
+    np.testing.assert_allclose(outline[0], [9.0, 7.0], atol=1e-12)
+    batch = risk.footprint_outline(np.zeros((3, 2)), 0.0, 0.0, 4.5, 1.8)
+    assert batch.shape == (3, 2, 5, 2)
