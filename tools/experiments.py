@@ -135,6 +135,7 @@ class Settings:
     lr: float
     batch_size: int
     seed: int
+    before_onset: str
     cache: Path | None
     holdout_data: Path | None
     holdout_split: str
@@ -175,6 +176,8 @@ def train_command(s: Settings, e: Experiment) -> list[str]:
         "--config", s.config, "--epochs", str(s.epochs), "--lr", f"{s.lr:g}",
         "--batch-size", str(s.batch_size), "--seed", str(s.seed), "--resume",
     ]  # fmt: skip
+    if s.before_onset:
+        args += ["--before-onset", s.before_onset]
     for key, value in e.overrides.items():
         args += ["--set", f"{key}={json.dumps(value, separators=(',', ':'))}"]
     return cosim(*args)
@@ -456,10 +459,14 @@ def main() -> None:
     go.add_argument("--data", type=Path, required=True)
     go.add_argument("--out", type=Path, default=Path("runs/experiments"))
     go.add_argument("--config", default="small")
-    go.add_argument("--epochs", type=int, default=10)
+    go.add_argument("--epochs", type=int, default=8)
     go.add_argument("--lr", type=float, default=1e-3, help="1e-3 on a CPU; the paper's 1e-4")
     go.add_argument("--batch-size", type=int, default=32)
     go.add_argument("--seed", type=int, default=0)
+    go.add_argument(
+        "--before-onset", default="20,40",
+        help="cosim train --before-onset: extra training samples 1 and 2 s before the onset",
+    )  # fmt: skip
     go.add_argument("--cache", type=Path, help="sample cache (default: beside the data)")
     go.add_argument("--only", help="comma-separated experiment names (default: all)")
     go.add_argument("--holdout-data", type=Path, help="data of the held-out net (default --data)")
@@ -496,7 +503,7 @@ def main() -> None:
         checkpoints[name] = Path(folder)
     s = Settings(
         args.data, args.out, args.config, args.epochs, args.lr, args.batch_size, args.seed,
-        args.cache, args.holdout_data, args.holdout_split, checkpoints,
+        args.before_onset, args.cache, args.holdout_data, args.holdout_split, checkpoints,
     )  # fmt: skip
     if args.dry_run:
         for name in names:
