@@ -36,7 +36,9 @@ TIME_MISS = 0.25
 _FAR = 1.0e6
 """Where absent vehicles are parked for the contact test (m): they never touch anything."""
 _STILL = 1.0e-3
-"""A predicted step shorter than this (m) keeps the previous heading."""
+"""A tangent shorter than this (m) keeps the previous heading."""
+LATERAL_ACCEL_MAX = 8.0
+"""The largest |yaw rate x speed| (m/s^2, about 0.8 g) read from a predicted path."""
 
 
 @dataclass(frozen=True)
@@ -85,30 +87,41 @@ def path_states(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Heading, speed and yaw rate along predicted paths that start at the origin, heading +x.
 
+    The tangent at each position is the central difference of its neighbours (the origin at
+    t = 0 before the first; the last step at the end), so a path that zigzags by a few
+    centimetres from step to step does not swing its heading; a tangent shorter than 1 mm
+    keeps the previous heading (0, the t0 heading, before any). Yaw rate: the heading change
+    from the previous step over its time, within what `LATERAL_ACCEL_MAX` allows at that
+    speed (a finite difference of a jittery path would otherwise read tens of rad/s, and the
+    DRF would bend round the target).
+
     Args:
         trajectories: `(..., Tf, 2)` positions (m) at `times`, agent frame.
         times: `(Tf,)` seconds after t0 (> 0, increasing).
 
     Returns:
-        heading (rad), speed (m/s) and yaw rate (rad/s), each `(..., Tf)`: from the step into
-        each position (the first from the origin at t = 0); a step shorter than 1 mm keeps
-        the previous heading.
+        heading (rad), speed (m/s, the central difference's length over its time) and yaw
+        rate (rad/s), each `(..., Tf)`.
     """
     xy = np.asarray(trajectories, dtype=np.float64)
     t = np.concatenate([[0.0], np.asarray(times, dtype=np.float64)])
     start = np.zeros((*xy.shape[:-2], 1, 2))
-    step = np.diff(np.concatenate([start, xy], axis=-2), axis=-2)
-    dt = np.diff(t)
-    length = np.hypot(step[..., 0], step[..., 1])
+    pts = np.concatenate([start, xy], axis=-2)  # (..., Tf + 1, 2), the origin first
+    ahead = np.concatenate([pts[..., 2:, :], pts[..., -1:, :]], axis=-2)
+    tangent = ahead - pts[..., :-1, :]  # position i + 1 minus i - 1 (i - 1 at the end)
+    span = np.concatenate([t[2:], t[-1:]]) - t[:-1]
+    length = np.hypot(tangent[..., 0], tangent[..., 1])
     moving = length > _STILL
-    raw = np.arctan2(step[..., 1], step[..., 0])
-    # Carry the last moving step's heading forward (0, the t0 heading, before any).
+    raw = np.arctan2(tangent[..., 1], tangent[..., 0])
+    # Carry the last moving tangent's heading forward (0, the t0 heading, before any).
     index = np.where(moving, np.arange(xy.shape[-2]), -1)
     index = np.maximum.accumulate(index, axis=-1)
     heading = np.where(index >= 0, np.take_along_axis(raw, np.maximum(index, 0), axis=-1), 0.0)
+    speed = length / span
     previous = np.concatenate([np.zeros((*heading.shape[:-1], 1)), heading[..., :-1]], axis=-1)
     turn = (heading - previous + np.pi) % (2.0 * np.pi) - np.pi
-    return heading, length / dt, turn / dt
+    bound = LATERAL_ACCEL_MAX / np.maximum(speed, 1.0)
+    return heading, speed, np.clip(turn / np.diff(t), -bound, bound)
 
 
 def mode_outcomes(trajectories: ArrayLike, samples: Samples, task: TaskConfig) -> ModeOutcomes:

@@ -34,7 +34,21 @@ def test_path_states() -> None:
     left = np.stack([np.zeros_like(T), 10.0 * T], axis=-1)  # straight up the y axis
     heading, _, yaw = path_states(left, T)
     np.testing.assert_allclose(heading, np.pi / 2)
-    assert yaw[0] == pytest.approx((np.pi / 2) / 0.05) and (yaw[1:] == 0.0).all()
+    # A quarter turn in 0.05 s at 10 m/s: the yaw rate is held to 8 m/s^2 / 10 m/s.
+    assert yaw[0] == pytest.approx(0.8) and (yaw[1:] == 0.0).all()
+    # A circle of radius 50 m at 10 m/s: 0.2 rad/s, the tangent's heading 0.2 t.
+    arc = 50.0 * np.stack([np.sin(0.2 * T), 1.0 - np.cos(0.2 * T)], axis=-1)
+    heading, speed, yaw = path_states(arc, T)
+    # (The first chord runs from t = 0 to 0.15 s: its direction is that of t = 0.075 s.)
+    np.testing.assert_allclose(heading[1:-1], 0.2 * T[1:-1], atol=1e-3)
+    assert heading[0] == pytest.approx(0.2 * 0.075, abs=1e-3)
+    np.testing.assert_allclose(speed[:-1], 10.0, rtol=1e-3)
+    np.testing.assert_allclose(yaw[2:-1], 0.2, atol=1e-3)
+    # A zigzag of +-5 cm on a straight line: the heading stays within 0.05 rad of it.
+    zigzag = straight + np.stack([np.zeros_like(T), 0.05 * (-1.0) ** np.arange(len(T))], -1)
+    heading, speed, yaw = path_states(zigzag, T)
+    assert np.abs(heading).max() < 0.05 and np.abs(yaw).max() <= 8.0 / 19.0
+    np.testing.assert_allclose(speed[1:-1], 20.0, rtol=1e-3)
 
 
 def test_roc_auc() -> None:
