@@ -498,13 +498,6 @@ def train_command(
     batch_size: Annotated[int, typer.Option(help="Samples per step.", min=1)] = 32,
     resume: Annotated[bool, typer.Option(help="Continue from OUT's last checkpoint.")] = False,
     threads: Annotated[int, typer.Option(help="CPU threads for torch.", min=1)] = 1,
-    before_onset: Annotated[
-        str,
-        typer.Option(
-            help="Extra training samples per event, this many frames (20 Hz) before the onset, "
-            "comma-separated (e.g. 20,40); validation stays at the onset."
-        ),
-    ] = "",
     overrides: Annotated[
         list[str] | None,
         typer.Option(
@@ -513,6 +506,13 @@ def train_command(
             "rse=false, risk_loss_weight=0.1, risk_levels=[300,999].",
         ),
     ] = None,
+    before_onset: Annotated[
+        str,
+        typer.Option(
+            help="Extra training samples per event, this many frames (20 Hz) before the onset, "
+            "comma-separated (e.g. 20,40); validation stays at the onset."
+        ),
+    ] = "",
 ) -> None:
     """Train a trajectory predictor on recorded events (best and last checkpoints in --out)."""
     import torch
