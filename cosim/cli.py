@@ -300,6 +300,8 @@ def dataset_command(
             )  # fmt: skip
         except RuntimeError as err:
             fail(str(err))
+        except OSError as err:  # a full disk while writing checksums or the manifest
+            fail(f"{out}: could not write the dataset ({err})")
     split, shards = manifest["split"], manifest["shards"]
     assert isinstance(split, dict) and isinstance(shards, list)
     console.print(
@@ -367,6 +369,8 @@ def train_command(
             )  # fmt: skip
         except (ValueError, FileNotFoundError) as err:
             fail(str(err))
+        except OSError as err:  # a full disk: the last complete epoch stays (see train.py)
+            fail(f"{out}: could not write the checkpoints ({err})")
     console.print(
         f"best epoch {result.best_epoch + 1}: val {result.best_metric:.2f} -> {result.best}",
         highlight=False,
