@@ -225,6 +225,7 @@ class HazardRunner:
         self.event_rows: list[dict[str, Any]] = []
         self.buffer: deque[Frame] = deque(maxlen=WINDOW)
         self.last_trigger_time = 0.0
+        self.removed: set[str] = set()  # vehicles removed during the current step
 
     # -- the loop ----------------------------------------------------------------------------
     def run(self) -> HazardSummary:
@@ -288,10 +289,17 @@ class HazardRunner:
 
     def _step(self, frame: Frame, tracks: AtomicParquetWriter) -> None:
         index = {vid: i for i, vid in enumerate(frame.vehicle_id)}
+        self.removed = set()
         self._clear_wrecks(frame)
+        # A vehicle removed this step is still in the frame, not in SUMO: forget it (an idle
+        # target that was a wreck, or crashed into another event, is replaced).
+        for gone in self.removed:
+            index.pop(gone, None)
         self._maintain_targets(frame, index)
         for ev in list(self.active):
             self._update_event(ev, frame, index, tracks)
+        for gone in self.removed:
+            index.pop(gone, None)
         if self.summary.steps % self.p.search_every == 0:
             for slot_i, slot in enumerate(self.slots):
                 vid = slot.vehicle_id
@@ -320,7 +328,7 @@ class HazardRunner:
             rows = [
                 i for i, vid in enumerate(frame.vehicle_id)
                 if vid not in targets and vid not in self.busy and frame.vclass[i] == "passenger"
-                and self._on_main_road(frame.lane_id[i])
+                and vid in index and self._on_main_road(frame.lane_id[i])
             ]  # fmt: skip
             if not rows:
                 return
@@ -694,6 +702,7 @@ class HazardRunner:
         for vid in sorted(self.to_remove - in_use):
             if vid in alive:
                 self.sim.remove_vehicle(vid)
+                self.removed.add(vid)
         self.to_remove &= in_use
         self.busy = in_use | self.to_remove
         slot = self.slots[ev.slot]
@@ -725,6 +734,7 @@ class HazardRunner:
                 del self.wrecks[vid]
                 if vid in alive:
                     self.sim.remove_vehicle(vid)
+                    self.removed.add(vid)
                     self.summary.wrecks_removed += 1
 
     def _remove_overlaps(self, ev: ActiveEvent) -> None:
