@@ -9,12 +9,17 @@ a full window of the target and the hazard in `tracks.parquet`). Writes the `soa
 docs/reliability.md.
 
     nice -n 10 taskset -c 1 python -m tools.soak [--net ring_merge] [--hazards 1000] [--seed 7]
+        [--targets 8] [--max-wall S]
+
+With `--max-wall` the run is stopped with Ctrl-C (SIGINT) after S seconds: `cosim run` then
+saves what it recorded, and the figures are those of the events done, marked as such.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 import tempfile
@@ -79,9 +84,15 @@ def label_problems(out: Path, hazards: int) -> list[str]:
 
 
 def soak(
-    net: str, hazards: int, seed: int, targets: int, out: Path, every: float
+    net: str,
+    hazards: int,
+    seed: int,
+    targets: int,
+    out: Path,
+    every: float,
+    max_wall: float | None = None,
 ) -> dict[str, Any]:
-    """Run the soak and return its figures."""
+    """Run the soak (stopped with SIGINT after `max_wall` s) and return its figures."""
     cmd = [
         sys.executable, "-m", "cosim", "run", "--net", net, "--hazards", str(hazards),
         "--seed", str(seed), "--targets", str(targets), "--out", str(out), "--overwrite",
@@ -90,19 +101,25 @@ def soak(
     samples: list[tuple[float, int, int]] = []
     with (out.parent / "soak.stderr").open("w") as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
+        stopped = False
         while proc.poll() is None:
             rss, hwm = rss_kib(proc.pid)
             if rss:
                 samples.append((time.perf_counter() - t0, rss, hwm))
+            if max_wall is not None and not stopped and time.perf_counter() - t0 > max_wall:
+                proc.send_signal(signal.SIGINT)
+                stopped = True
             time.sleep(every)
         stdout = proc.stdout.read() if proc.stdout else ""
     wall = time.perf_counter() - t0
     tail = (out.parent / "soak.stderr").read_text().strip().splitlines()[-1:]
     figures: dict[str, Any] = {"rc": proc.returncode, "wall": wall, "samples": samples}
     figures["stdout_tail"] = stdout.strip().splitlines()[-1:] or tail
-    if proc.returncode == 0:
-        figures["summary"] = json.loads((out / "run.json").read_text())["summary"]
-        figures["problems"] = label_problems(out, hazards)
+    figures["stopped"] = stopped
+    if proc.returncode == 0 or (stopped and proc.returncode == 130):
+        summary = json.loads((out / "run.json").read_text())["summary"]
+        figures["summary"] = summary
+        figures["problems"] = label_problems(out, hazards if not stopped else summary["events"])
     return figures
 
 
@@ -129,13 +146,16 @@ def report(args: argparse.Namespace, f: Mapping[str, Any]) -> str:
         "",
         "| figure | value |",
         "|---|---|",
-        f"| exit status | {f['rc']} |",
+        f"| exit status | {f['rc']}"
+        + (f" (stopped with Ctrl-C after --max-wall {args.max_wall:g} s)" if f["stopped"] else "")
+        + " |",
         f"| wall time | {f['wall']:.0f} s |",
     ]
     s = f.get("summary")
     if s is not None:
         lines += [
-            f"| events | {s['events']} ({s['aborted_hazards']} hazards dropped) |",
+            f"| events | {s['events']} of {args.hazards} ({s['aborted_hazards']} hazards "
+            "dropped) |",
             f"| simulated time | {s['simulated_time']:.0f} s ({s['real_time_factor']:.1f}x "
             "real time) |",
             f"| SUMO teleports | {s['teleports']} |",
@@ -173,18 +193,19 @@ def main() -> None:
     parser.add_argument("--net", default="ring_merge")
     parser.add_argument("--hazards", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=7)
-    parser.add_argument("--targets", type=int, default=4)
+    parser.add_argument("--targets", type=int, default=8)
     parser.add_argument("--every", type=float, default=2.0, help="RSS sampling period (s)")
+    parser.add_argument("--max-wall", type=float, default=None, help="stop after S seconds")
     parser.add_argument("--no-doc", action="store_true")
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp(prefix="soak_")) / "run"
-    figures = soak(args.net, args.hazards, args.seed, args.targets, out, args.every)
+    figures = soak(args.net, args.hazards, args.seed, args.targets, out, args.every, args.max_wall)
     body = report(args, figures)
     if not args.no_doc:
         command = " ".join(["python -m tools.soak", *sys.argv[1:]])
         write_section("soak", "Soak: one long hazard run", command, body, doc=DOC)
     print(body)
-    if figures["rc"] != 0 or figures.get("problems"):
+    if "summary" not in figures or figures.get("problems"):
         raise SystemExit(1)
 
 
