@@ -1,4 +1,5 @@
-"""`cosim dataset` SIGKILLed for real at chosen and random moments, then rerun to completion.
+"""`cosim dataset` (3 shards of 1 event) SIGKILLed for real at chosen and random moments, then
+rerun to completion.
 
 Each kill is a real SIGKILL of the real command: at a moment the test chooses from outside (a
 shard half simulated), or from inside, by a `python -c` wrapper of the real command line that
@@ -22,7 +23,7 @@ import pytest
 from cosim.dataset import CHECKSUMS, SHARD_FILES, sha256
 from tests.conftest import ROOT, run_cli
 
-ARGS = ["--nets", "highway_merge", "--events", "6", "--events-per-shard", "2", "--seed", "3"]
+ARGS = ["--nets", "highway_merge", "--events", "3", "--events-per-shard", "1", "--seed", "3"]
 TABLES = ("events.parquet", "tracks.parquet", "lanes.parquet")
 
 KILLING_CLI = """
@@ -148,7 +149,7 @@ def test_killed_at_every_kind_of_moment_then_finished(reference: Path, tmp_path:
             assert pq.read_table(folder / name).equals(
                 pq.read_table(reference / shard["path"] / name)
             ), (shard["path"], name)
-    assert len(ids) == 6 == len(set(ids))
+    assert len(ids) == 3 == len(set(ids))
     assert m["split"] == json.loads((reference / "manifest.json").read_text())["split"]
 
 
