@@ -232,14 +232,14 @@ ROMAN = ("I", "II", "III", "IV", "V", "VI", "VII", "VIII")
 def risk_query_table(doc: Mapping[str, Any], labels: Sequence[str] | None = None) -> Table:
     """Table VIII, per risk query level (I = lowest) and ERQ model.
 
-    The crash rate of the top-6 modes that level produced, and the mean of their max R_0
-    (raw 0..999).
+    The crash rate of the top-6 modes that level produced, the mean of their max R_0 (raw
+    0..999), and how many of the top-6 modes it produced.
     """
     models: Mapping[str, Any] = doc["models"]
     chosen = [m for m in (labels or list(models)) if m in models and models[m].get("risk_queries")]
-    columns = [
-        Column("Crash Rate", m, ("crash_rate", m), better=None, percent=True) for m in chosen
-    ] + [Column("Maximum Traffic Risk", m, ("mean_max_R0", m), 1, better=None) for m in chosen]
+    columns = [Column("Crash Rate", m, ("crash_rate", m), 3, None, True) for m in chosen]
+    columns += [Column("Maximum Traffic Risk", m, ("mean_max_R0", m), 1, None) for m in chosen]
+    columns += [Column("Modes", m, ("modes", m), 0, None) for m in chosen]
     depth = max((len(models[m]["risk_queries"]) for m in chosen), default=0)
     rows: list[tuple[str, list[float | None]]] = []
     for i in range(depth):

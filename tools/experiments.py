@@ -363,6 +363,15 @@ def training_section(doc: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n" if len(lines) > 2 else "No learned model evaluated yet.\n"
 
 
+def commands_section(out: Path) -> str:
+    """The distinct commands of `out/commands.log`, each once, in the order last run."""
+    log = out / "commands.log"
+    text = log.read_text() if log.is_file() else ""
+    lines = [ln[2:] for ln in text.splitlines() if ln.startswith("$ ")]
+    unique = list(dict.fromkeys(reversed(lines)))[::-1]
+    return "```\n" + "\n".join(unique) + "\n```\n" if unique else "(none logged)\n"
+
+
 READING_START = "<!-- reading: kept when the report is regenerated -->"
 READING_END = "<!-- /reading -->"
 
@@ -391,9 +400,9 @@ def report(out: Path, path: Path, data: Path | None, command: str) -> str:
         f"({group_counts(doc)}), one per event at the hazard onset.\n",
         "## Training\n",
         training_section(doc),
-        "Commands: see `commands.log` in the experiments folder; each model was trained by "
-        "`cosim train` and scored alone by `cosim evaluate --split test --models "
-        "NAME=FOLDER`.\n",
+        "The commands that ran (from `commands.log` of the experiments folder, the last run "
+        "of each):\n",
+        commands_section(out),
         "## Reading\n",
         READING_START,
         kept.rstrip("\n"),
