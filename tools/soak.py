@@ -112,14 +112,17 @@ def soak(
             time.sleep(every)
         stdout = proc.stdout.read() if proc.stdout else ""
     wall = time.perf_counter() - t0
-    tail = (out.parent / "soak.stderr").read_text().strip().splitlines()[-1:]
+    errors = [
+        ln for ln in (out.parent / "soak.stderr").read_text().splitlines() if ln.startswith("error")
+    ]
     figures: dict[str, Any] = {"rc": proc.returncode, "wall": wall, "samples": samples}
-    figures["stdout_tail"] = stdout.strip().splitlines()[-1:] or tail
+    figures["error"] = errors[-1:] or stdout.strip().splitlines()[-1:]
     figures["stopped"] = stopped
-    if proc.returncode == 0 or (stopped and proc.returncode == 130):
+    if (out / "run.json").is_file():  # also after a run that stopped short: its figures
         summary = json.loads((out / "run.json").read_text())["summary"]
         figures["summary"] = summary
-        figures["problems"] = label_problems(out, hazards if not stopped else summary["events"])
+        complete = proc.returncode == 0
+        figures["problems"] = label_problems(out, hazards if complete else summary["events"])
     return figures
 
 
@@ -174,11 +177,11 @@ def report(args: argparse.Namespace, f: Mapping[str, Any]) -> str:
             + " |",
         ]
     problems = f.get("problems")
-    if problems is None:
-        lines += ["", f"The run failed: {' '.join(f['stdout_tail'])}"]
-    elif problems:
+    if f["rc"] != 0 and not f["stopped"]:
+        lines += ["", f"The run failed: {' '.join(f['error'])}"]
+    if problems:
         lines += ["", "Label problems:", *[f"- {p}" for p in problems[:20]]]
-    else:
+    elif problems is not None:
         lines += [
             "",
             "Every event labelled: a known conflict type, a manoeuvre, a driver profile, a "
@@ -205,7 +208,7 @@ def main() -> None:
         command = " ".join(["python -m tools.soak", *sys.argv[1:]])
         write_section("soak", "Soak: one long hazard run", command, body, doc=DOC)
     print(body)
-    if "summary" not in figures or figures.get("problems"):
+    if (figures["rc"] != 0 and not figures["stopped"]) or figures.get("problems"):
         raise SystemExit(1)
 
 
