@@ -59,7 +59,7 @@ def make_run(folder: Path) -> Path:
     """A short hazard run with 8 targets: the samples the latencies are measured on."""
     cmd = [
         sys.executable, "-m", "cosim", "run", "--net", "ring_merge", "--hazards", "16",
-        "--targets", "8", "--seed", "3", "--out", str(folder),
+        "--targets", "8", "--seed", "3", "--predictor", "none", "--out", str(folder),
     ]  # fmt: skip
     subprocess.run(cmd, check=True, capture_output=True)
     return folder
