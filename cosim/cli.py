@@ -224,7 +224,10 @@ def dataset_command(
     nets: Annotated[
         str, typer.Option(help="Comma-separated bundled networks, taken in turn per shard.")
     ] = "ring_merge,highway_merge,curved_road,urban_intersection",
-    workers: Annotated[int, typer.Option(help="Parallel SUMO processes.", min=1)] = 2,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Shards at once [local: 2; ray: the cluster's CPUs].", min=1),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Base seed; shard seeds derive from it.")] = 0,
     events_per_shard: Annotated[int, typer.Option(help="Events per shard (run).", min=1)] = 200,
     targets: Annotated[
@@ -233,12 +236,23 @@ def dataset_command(
     holdout_net: Annotated[
         str | None, typer.Option(help="Keep this network's events out of train/val/test.")
     ] = None,
+    backend: Annotated[
+        str, typer.Option(help="local (processes here) or ray (a Ray cluster; the cluster extra).")
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(help="With ray: the cluster [default: RAY_ADDRESS, else a local instance]."),
+    ] = None,
 ) -> None:
     """Generate a dataset: hazard runs in parallel processes, one shard each, a manifest.
 
     Rerun with the same arguments to finish an interrupted dataset: complete shards are kept.
+    The dataset is the same whichever backend and worker count made it.
     """
-    from cosim.dataset import build
+    from cosim.dataset import BACKENDS, build
+
+    if backend not in BACKENDS:
+        fail(f"unknown backend {backend!r}: use {' or '.join(BACKENDS)}", 2)
 
     names = [n.strip() for n in nets.split(",") if n.strip()]
     for name in names:
@@ -261,8 +275,9 @@ def dataset_command(
 
         try:
             manifest = build(
-                out, names, events, workers, seed, events_per_shard, holdout_net, progress, targets
-            )
+                out, names, events, workers, seed, events_per_shard, holdout_net, progress,
+                targets, backend, address,
+            )  # fmt: skip
         except RuntimeError as err:
             fail(str(err))
     split, shards = manifest["split"], manifest["shards"]

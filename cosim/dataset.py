@@ -6,6 +6,11 @@ into place when complete. The plan of shards (network, seed, first event id, eve
 pure function of the arguments, so the same arguments give the same dataset whatever the worker
 count, and a rerun skips the shards that are complete. `manifest.json` is written last.
 
+Where the shard jobs run is the backend's business (`shard_executor`): `local`, a pool of
+processes on this machine, or `ray`, the same `run_shard` calls as Ray tasks of one CPU each on
+a Ray cluster (the `cluster` extra). With Ray, every node needs the project installed and the
+dataset folder on a file system all nodes share (the shards are written where `out` points).
+
 Manifest (`DATASET_VERSION` 1):
 
     {"version": 1, "nets": [...], "events": N, "seed": S, "holdout_net": null | name,
@@ -27,10 +32,12 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 
@@ -40,6 +47,10 @@ DATASET_VERSION = 1
 SHARD_FILES = ("events.parquet", "tracks.parquet", "lanes.parquet", "run.json")
 EVENT_ID_STRIDE = 1_000_000
 """Shard i numbers its events from i * EVENT_ID_STRIDE: unique across the dataset."""
+BACKENDS = ("local", "ray")
+"""Where the shard jobs run: this machine's processes, or a Ray cluster."""
+LOCAL_WORKERS = 2
+"""Shards at once on the local backend unless told otherwise."""
 
 
 @dataclass(frozen=True)
@@ -133,39 +144,97 @@ def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
 
 ProgressFn = Callable[[int, int], None]
 """Called with (events in complete shards, shards running)."""
+SubmitFn = Callable[[Shard, Path], "Future[Path]"]
+"""Starts `run_shard(shard, out)` somewhere; its future gives the shard folder."""
+
+
+@contextmanager
+def shard_executor(
+    backend: str = "local", workers: int | None = None, address: str | None = None
+) -> Iterator[tuple[SubmitFn, int]]:
+    """A way to run shard jobs: `(submit, slots)`, slots being the shards to run at once.
+
+    Args:
+        backend: `local` (threads, each waiting on its `cosim run` process) or `ray` (one Ray
+            task of one CPU per shard, the same `run_shard`).
+        workers: shards at once; default: `LOCAL_WORKERS` locally, the cluster's CPUs on Ray.
+        address: the Ray cluster (`auto`, `ray://host:10001`, `host:6379`); default: the one
+            in `RAY_ADDRESS`, else a local Ray instance started for this call and stopped after
+            it. Ignored by `local`.
+
+    Raises:
+        ValueError: an unknown backend.
+        RuntimeError: `ray` without Ray installed.
+    """
+    if backend == "local":
+        slots = workers or LOCAL_WORKERS
+        with ThreadPoolExecutor(max_workers=slots) as pool:
+            yield (lambda shard, out: pool.submit(run_shard, shard, out)), slots
+    elif backend == "ray":
+        try:
+            import ray
+        except ImportError as err:
+            raise RuntimeError(
+                "--backend ray needs Ray: pip install 'riskaware-cosim[cluster]'"
+            ) from err
+        started = not ray.is_initialized()
+        if started:
+            # "local": a new instance, never some other cluster that happens to run here.
+            where = address or os.environ.get("RAY_ADDRESS") or "local"
+            ray.init(address=where, include_dashboard=False, log_to_driver=False)
+        try:
+            # A failed `cosim run` is not retried: it is deterministic and would fail again.
+            task: Any = ray.remote(num_cpus=1, max_retries=0)(run_shard)
+            slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+            yield (lambda shard, out: task.remote(shard, out).future()), slots
+        finally:
+            if started:
+                ray.shutdown()
+    else:
+        raise ValueError(f"unknown backend {backend!r}: use {' or '.join(BACKENDS)}")
 
 
 def build(
     out: Path,
     nets: list[str],
     events: int,
-    workers: int,
+    workers: int | None = None,
     seed: int = 0,
     per_shard: int = 200,
     holdout_net: str | None = None,
     progress: ProgressFn | None = None,
     targets: int = 8,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, object]:
-    """Make (or finish) the dataset in `out` and return its manifest."""
+    """Make (or finish) the dataset in `out` and return its manifest.
+
+    `workers`, `backend` and `address` choose where the shards run (`shard_executor`); the
+    dataset does not depend on them.
+    """
     if holdout_net is not None and holdout_net not in nets:
         raise ValueError(f"--holdout-net {holdout_net} is not among --nets {','.join(nets)}")
+    out = out.resolve()  # Ray workers need not share this process's working directory
     out.mkdir(parents=True, exist_ok=True)
     shards = plan(nets, events, seed, per_shard, targets)
     todo = [s for s in shards if not shard_complete(out / s.path)]
     done_events = sum(s.events for s in shards if s not in todo)
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        running: dict[Future[Path], Shard] = {pool.submit(run_shard, s, out): s for s in todo}
-        if progress is not None:
-            progress(done_events, min(len(running), workers))
-        while running:
+    with shard_executor(backend, workers, address) as (submit, slots):
+        running: dict[Future[Path], Shard] = {}
+        while todo or running:
+            while todo and len(running) < slots:
+                shard = todo.pop(0)
+                running[submit(shard, out)] = shard
+            if progress is not None:
+                progress(done_events, len(running))
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for fut in finished:
                 shard = running.pop(fut)
                 fut.result()  # raises the shard's error
                 done_events += shard.events
-            if progress is not None:
-                progress(done_events, min(len(running), workers))
+        if progress is not None:
+            progress(done_events, 0)
     manifest = make_manifest(out, shards, nets, events, seed, holdout_net)
     manifest["wall_time"] = time.perf_counter() - t0
     write_text_atomic(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
