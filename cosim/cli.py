@@ -311,7 +311,13 @@ def train_command(
         ),
     ] = "",
 ) -> None:
-    """Train a trajectory predictor on recorded events (best and last checkpoints in --out)."""
+    """Train a trajectory predictor on recorded events (best and last checkpoints in --out).
+
+    Under `torchrun` (`torchrun --nproc_per_node 2 -m cosim train ...`) it trains with
+    DistributedDataParallel; --batch-size is then the global batch, and only rank 0 reports.
+    """
+    import os
+
     import torch
 
     from predictor.train import Progress as TrainProgress
@@ -331,7 +337,8 @@ def train_command(
         TextColumn("{task.fields[terms]}"),
         TimeElapsedColumn(),
     )
-    with Progress(*columns, console=err_console, transient=False) as bar:
+    reporting = int(os.environ.get("RANK", "0")) == 0  # under torchrun, rank 0 speaks
+    with Progress(*columns, console=err_console, transient=False, disable=not reporting) as bar:
         task = bar.add_task(model, total=epochs, epoch="", terms="")
 
         def progress(p: TrainProgress) -> None:
@@ -358,6 +365,8 @@ def train_command(
             )  # fmt: skip
         except (ValueError, FileNotFoundError) as err:
             fail(str(err))
+    if not reporting:
+        return
     console.print(
         f"best epoch {result.best_epoch + 1}: val {result.best_metric:.2f} -> {result.best}",
         highlight=False,

@@ -14,20 +14,36 @@ after each epoch, the best checkpoint kept by validation minFDE. `OUT_DIR` holds
 
 Seeded: the shuffling of epoch e and its dropout draws depend on (seed, e) only, so a resumed
 run repeats what the uninterrupted one would have done (on the same device).
+
+Under `torchrun` (RANK, WORLD_SIZE, LOCAL_RANK set, more than one process) `train` runs
+DistributedDataParallel: gloo on the CPU, NCCL on GPUs (one per local rank). `batch_size` stays
+the global batch; each of the W processes takes `batch_size / W` samples of it, the way
+`torch.utils.data.DistributedSampler` does: every rank shuffles the same (seed, epoch) order,
+pads it to a multiple of W with its first samples, and takes every W-th sample, so a step's
+global batch is the single process's batch of the same size. Gradients are averaged over the
+ranks, so a step is the single-process step up to the float sums and the dropout draws (seeded
+per rank). Only rank 0 validates, writes the checkpoints and calls `on_progress`; the reported
+loss terms are the means over the ranks.
+
+    torchrun --nproc_per_node 2 -m cosim train --data DATASET --out OUT --batch-size 32
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+import torch.distributed as dist
 from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 
 from predictor.build import INTENTION_MODELS, TrainableModel, build_model
 from predictor.checkpoint import (
@@ -38,10 +54,17 @@ from predictor.checkpoint import (
     save_checkpoint,
     save_optimizer,
 )
-from predictor.config import model_config
+from predictor.config import ModelConfig, model_config
 from predictor.inference import evaluate, predict_samples
 from predictor.intentions import dataset_intentions, save_intentions
-from predictor.samples import Samples, default_cache_dir, iterate_batches, load_samples
+from predictor.losses import LossTerms
+from predictor.samples import (
+    Batch,
+    Samples,
+    default_cache_dir,
+    iterate_batches,
+    load_samples,
+)
 
 LR_HALVINGS = (0.5, 0.625, 0.75, 0.875)
 """Fractions of the epochs at which the learning rate halves (the paper's 100/125/150/175 of
@@ -111,6 +134,71 @@ def _val_metric(val: Mapping[str, Any]) -> float:
     return value if math.isfinite(value) else math.inf
 
 
+@dataclass(frozen=True)
+class Distributed:
+    """This process's place in a `torchrun` job of `world_size` processes."""
+
+    rank: int
+    world_size: int
+    local_rank: int
+
+
+def torchrun_env() -> Distributed | None:
+    """The `torchrun` job this process is part of, from RANK, WORLD_SIZE and LOCAL_RANK.
+
+    None outside `torchrun` and in a job of one process, which trains as a plain process.
+    """
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    if world_size <= 1 or "RANK" not in os.environ:
+        return None
+    return Distributed(int(os.environ["RANK"]), world_size, int(os.environ.get("LOCAL_RANK", "0")))
+
+
+class _LossOf(nn.Module):
+    """`model.loss(batch)` as the forward pass: DDP synchronises gradients of forward calls."""
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, batch: Batch) -> LossTerms:
+        trainable: TrainableModel = self.model  # type: ignore[assignment]
+        return trainable.loss(batch)
+
+
+@contextmanager
+def _rank_zero_first(ddp: Distributed | None) -> Iterator[None]:
+    """Rank 0 runs the block first (it fills the sample and intention caches), then the rest."""
+    if ddp is not None and ddp.rank != 0:
+        dist.barrier()
+    yield
+    if ddp is not None and ddp.rank == 0:
+        dist.barrier()
+
+
+def _rank_batches(
+    samples: Samples,
+    batch_size: int,
+    rng: np.random.Generator,
+    ddp: Distributed,
+    device: torch.device,
+) -> Iterator[Batch]:
+    """This rank's share of each global batch (`DistributedSampler` semantics, see above)."""
+    order = np.arange(len(samples))
+    rng.shuffle(order)  # the single process's order (`iterate_batches`)
+    order = np.concatenate([order, order[: (-len(order)) % ddp.world_size]])
+    mine = order[ddp.rank :: ddp.world_size]
+    per_rank = batch_size // ddp.world_size
+    for start in range(0, len(mine), per_rank):
+        yield samples.batch(mine[start : start + per_rank], device)
+
+
+def _mean_over_ranks(floats: Mapping[str, float], device: torch.device) -> dict[str, float]:
+    values = torch.tensor(list(floats.values()), dtype=torch.float64, device=device)
+    dist.all_reduce(values)
+    return dict(zip(floats, (values / dist.get_world_size()).tolist(), strict=True))
+
+
 def train(
     data_dir: Path | str,
     model_name: str = "risk_aware",
@@ -141,7 +229,8 @@ def train(
         seed: seeds the initialisation, the k-means, the shuffling and dropout.
         lr: base learning rate (the paper's 1e-4; the small config on a CPU learns faster
             with about 1e-3).
-        batch_size: samples per step.
+        batch_size: samples per step; under `torchrun`, the global batch: each of the W
+            processes takes `batch_size / W` of it (W must divide it).
         weight_decay: AdamW's.
         grad_clip: largest gradient norm (the losses are sums over 50 steps, MTR clips at
             1000).
@@ -163,8 +252,58 @@ def train(
     """
     if epochs < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs}")
+    ddp = torchrun_env()
+    if ddp is not None and batch_size % ddp.world_size:
+        raise ValueError(
+            f"batch_size {batch_size} is the global batch: it must divide among "
+            f"{ddp.world_size} processes"
+        )
     config = model_config(model_name, config_name, **dict(overrides or {}))
-    dev = torch.device(device) if device is not None else default_device()
+    if device is not None:
+        dev = torch.device(device)
+    elif ddp is not None and torch.cuda.is_available():
+        dev = torch.device("cuda", ddp.local_rank)
+    else:
+        dev = default_device()
+    own_group = ddp is not None and not dist.is_initialized()
+    if own_group:
+        if dev.type == "cuda":
+            torch.cuda.set_device(dev)
+        dist.init_process_group("nccl" if dev.type == "cuda" else "gloo")
+    try:
+        return _train(
+            data_dir, model_name, config_name, out_dir, epochs, seed, lr, batch_size,
+            weight_decay, grad_clip, dev, resume, cache_dir, overrides, before_onset,
+            on_progress, config, ddp,
+        )  # fmt: skip
+    finally:
+        if own_group:
+            dist.destroy_process_group()
+
+
+def _train(
+    data_dir: Path | str,
+    model_name: str,
+    config_name: str,
+    out_dir: Path | str,
+    epochs: int,
+    seed: int,
+    lr: float,
+    batch_size: int,
+    weight_decay: float,
+    grad_clip: float,
+    dev: torch.device,
+    resume: bool,
+    cache_dir: Path | str | bool | None,
+    overrides: Mapping[str, Any] | None,
+    before_onset: Sequence[int],
+    on_progress: Callable[[Progress], None] | None,
+    config: ModelConfig,
+    ddp: Distributed | None,
+) -> TrainResult:
+    """`train` once the device and the process group are settled."""
+    if ddp is not None and ddp.rank != 0:
+        on_progress = None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cache: Path | None
@@ -180,29 +319,36 @@ def train(
                 f"before_onset: {frames} frames leaves no full history in the window "
                 f"(1..{config.task.history_frames[0]})"
             )
-    train_set = Samples.concat(
-        [load_samples(data_dir, "train", config.task, cache)]
-        + [
-            load_samples(data_dir, "train", config.task.before_onset(f), cache)
-            for f in sorted(set(before_onset))
-        ],
-        config.task,
-    )
-    val_set = load_samples(data_dir, "val", config.task, cache)
-    if len(train_set) == 0 or len(val_set) == 0:
-        raise ValueError(
-            f"{data_dir}: {len(train_set)} training and {len(val_set)} validation samples; "
-            "both splits must be non-empty"
+    with _rank_zero_first(ddp):
+        train_set = Samples.concat(
+            [load_samples(data_dir, "train", config.task, cache)]
+            + [
+                load_samples(data_dir, "train", config.task.before_onset(f), cache)
+                for f in sorted(set(before_onset))
+            ],
+            config.task,
         )
+        val_set = load_samples(data_dir, "val", config.task, cache)
+        if len(train_set) == 0 or len(val_set) == 0:
+            raise ValueError(
+                f"{data_dir}: {len(train_set)} training and {len(val_set)} validation samples; "
+                "both splits must be non-empty"
+            )
 
-    torch.manual_seed(seed)
-    points = None
-    if model_name in INTENTION_MODELS:
-        points = dataset_intentions(train_set, config.n_end, seed, cache)
-        save_intentions(out / "intentions.json", points, {"k": config.n_end, "seed": seed})
+        torch.manual_seed(seed)
+        points = None
+        if model_name in INTENTION_MODELS:
+            points = dataset_intentions(train_set, config.n_end, seed, cache)
+            if ddp is None or ddp.rank == 0:
+                save_intentions(out / "intentions.json", points, {"k": config.n_end, "seed": seed})
     model = build_model(model_name, config, points).to(dev)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
     trainable: TrainableModel = model  # type: ignore[assignment]
+    step_loss: Callable[[Batch], LossTerms] = trainable.loss
+    if ddp is not None:
+        step_loss = DistributedDataParallel(
+            _LossOf(model), device_ids=[dev.index] if dev.type == "cuda" else None
+        )
 
     start, history, best_epoch, best_metric = 0, [], -1, math.inf
     last_json, _ = checkpoint_paths(out / "last")
@@ -225,23 +371,44 @@ def train(
         epoch_lr = learning_rate(lr, epoch, epochs)
         for group in optimizer.param_groups:
             group["lr"] = epoch_lr
-        torch.manual_seed(seed * 1_000_003 + epoch)
+        epoch_seed = seed * 1_000_003 + epoch
+        torch.manual_seed(epoch_seed if ddp is None else epoch_seed * ddp.world_size + ddp.rank)
         rng = np.random.default_rng([seed, epoch])
-        steps = math.ceil(len(train_set) / batch_size)
+        if ddp is None:
+            steps = math.ceil(len(train_set) / batch_size)
+            batches = iterate_batches(train_set, batch_size, True, rng, dev)
+        else:
+            steps = math.ceil(
+                math.ceil(len(train_set) / ddp.world_size) / (batch_size // ddp.world_size)
+            )
+            batches = _rank_batches(train_set, batch_size, rng, ddp, dev)
         sums: dict[str, float] = {}
+        seen = 0
         model.train()
-        for step, batch in enumerate(iterate_batches(train_set, batch_size, True, rng, dev)):
-            terms = trainable.loss(batch)
+        for step, batch in enumerate(batches):
+            terms = step_loss(batch)
             optimizer.zero_grad(set_to_none=True)
             terms.total.backward()  # type: ignore[no-untyped-call]
             nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
             optimizer.step()
             floats = terms.as_floats()
+            size = len(batch)
+            if ddp is not None:
+                floats = _mean_over_ranks(floats, dev)
+                size *= ddp.world_size
+            seen += size
             for k, v in floats.items():
-                sums[k] = sums.get(k, 0.0) + v * len(batch)
+                sums[k] = sums.get(k, 0.0) + v * size
             if on_progress is not None:
                 on_progress(Progress(epoch, epochs, step + 1, steps, epoch_lr, floats))
-        means = {k: v / len(train_set) for k, v in sums.items()}
+        means = {k: v / seen for k, v in sums.items()}
+        if ddp is not None and ddp.rank != 0:
+            # Rank 0 validates and writes; the others wait for its verdict.
+            shared: list[Any] = [None]
+            dist.broadcast_object_list(shared, src=0)
+            best_epoch, best_metric, record = shared[0]
+            history.append(record)
+            continue
         val = evaluate(predict_samples(trainable, val_set, batch_size, dev), val_set)
         metric = _val_metric(val)
         improved = metric < best_metric
@@ -281,6 +448,8 @@ def train(
             save_checkpoint(out / "best", model, info)
         save_checkpoint(out / "last", model, info)
         save_optimizer(out / "last.optimizer", optimizer, meta)
+        if ddp is not None:
+            dist.broadcast_object_list([(best_epoch, best_metric, record)], src=0)
         if on_progress is not None:
             on_progress(Progress(epoch, epochs, steps, steps, epoch_lr, means, val))
 

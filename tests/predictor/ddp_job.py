@@ -1,0 +1,41 @@
+"""A few training steps that write their loss curve: run plainly, or under `torchrun`.
+
+python tests/predictor/ddp_job.py DATA OUT
+torchrun --standalone --nproc_per_node 2 tests/predictor/ddp_job.py DATA OUT
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import torch
+
+from predictor.train import Progress, train
+
+EPOCHS, GLOBAL_BATCH = 3, 2
+
+
+def main() -> None:
+    data, out = Path(sys.argv[1]), Path(sys.argv[2])
+    torch.set_num_threads(1)
+    steps: list[dict[str, float]] = []
+
+    def keep(p: Progress) -> None:
+        if p.val is None:
+            steps.append({"epoch": p.epoch, "step": p.step, "steps": p.steps, **p.terms})
+
+    result = train(
+        data, "risk_aware", "small", out, epochs=EPOCHS, seed=2, lr=1e-3,
+        batch_size=GLOBAL_BATCH, overrides={"n_end": 4, "dropout": 0.0}, on_progress=keep,
+    )  # fmt: skip
+    rank = int(os.environ.get("RANK", "0"))
+    history = [h["train"]["total"] for h in result.history]
+    report = {"steps": steps, "history": history, "best_epoch": result.best_epoch}
+    (out / f"curve.rank{rank}.json").write_text(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()
