@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tools.benchdoc import write_section
+from tools.benchdoc import write_figures, write_section
 
 PAPER_EVENTS, PAPER_HOURS = 1879, 22.5
 
@@ -30,10 +30,11 @@ def main() -> None:
     parser.add_argument("--targets", default="4,8,16")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--no-doc", action="store_true")
+    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_events_"))
     pin = ["taskset", "-c", "0"] if shutil.which("taskset") else []
-    rows = []
+    rows, figures = [], []
     for n in (int(t) for t in args.targets.split(",")):
         out = tmp / f"t{n}"
         cmd = [
@@ -51,6 +52,13 @@ def main() -> None:
             f"{s['real_time_factor']:.1f}x | {per_hour:,.0f} |"
         )
         print(rows[-1], flush=True)
+        figures.append(
+            (
+                f"events per core-hour, {n} targets",
+                f"{per_hour:,.0f}",
+                f"the paper: {PAPER_EVENTS / PAPER_HOURS:.0f} per hour of driving",
+            )
+        )
     body = (
         f"`cosim run --net {args.net} --hazards {args.hazards} --seed {args.seed} --targets N`, "
         "one process pinned to one core, wall time of the whole process.\n\n"
@@ -60,6 +68,7 @@ def main() -> None:
         f"For scale: the paper recorded {PAPER_EVENTS} events in {PAPER_HOURS} h of driving "
         f"({PAPER_EVENTS / PAPER_HOURS:.0f} per hour). Target: 10,000 events per core-hour."
     )
+    write_figures(args.json, figures)
     if not args.no_doc:
         write_section(
             "events",

@@ -3,6 +3,10 @@
     python -m tools.bench_inference                     # the shipped checkpoints
     python -m tools.bench_inference --checkpoint A.json --checkpoint B.json
 
+Without any checkpoint (none shipped, none passed) it measures an untrained risk_aware model of
+the small config instead (random weights, random intention points: the same shapes and work)
+and says so in its table.
+
 The issue's target: the small risk-aware model predicts 8 targets in under 20 ms, so that it
 runs inside a 20 Hz loop. Samples are real: a short `cosim run` on `ring_merge` (or `--data`).
 Reported per model and batch size: the median and 95th percentile wall time of `predict`
@@ -33,10 +37,13 @@ import numpy as np  # noqa: E402
 import pyarrow.compute as pc  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
 import torch  # noqa: E402
+from torch import nn  # noqa: E402
 
+from predictor.build import build_model  # noqa: E402
 from predictor.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint  # noqa: E402
+from predictor.config import TaskConfig, model_config  # noqa: E402
 from predictor.samples import load_samples, samples_from_tables  # noqa: E402
-from tools.benchdoc import write_section  # noqa: E402
+from tools.benchdoc import write_figures, write_section  # noqa: E402
 
 BATCHES = (1, 8)
 TARGET_MS = 20.0
@@ -65,6 +72,14 @@ def make_run(folder: Path) -> Path:
     return folder
 
 
+def untrained(name: str = "risk_aware") -> tuple[str, str, nn.Module, TaskConfig]:
+    """(label, model name, model, task) of a randomly initialised small-config model."""
+    torch.manual_seed(0)
+    config = model_config(name, "small")
+    points = np.random.default_rng(0).normal(0.0, 20.0, (config.n_end, 2))
+    return f"untrained {name} (small)", name, build_model(name, config, points), config.task
+
+
 def main() -> None:
     """Measure, print, and write the `inference` section of docs/benchmarks.md."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -72,34 +87,39 @@ def main() -> None:
     parser.add_argument("--data", type=Path, help="a run or dataset folder (default: a new run)")
     parser.add_argument("--repeat", type=int, default=200)
     parser.add_argument("--no-doc", action="store_true", help="print only")
+    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     checkpoints = args.checkpoint or [p for p in SHIPPED_CHECKPOINTS.values() if p.is_file()]
-    if not checkpoints:
-        raise SystemExit("no checkpoint: pass --checkpoint or ship predictor/checkpoints/")
 
     with tempfile.TemporaryDirectory() as tmp:
         data = args.data or make_run(Path(tmp) / "run")
         rows = []
+        models = []
         for path in checkpoints:
             model, info = load_checkpoint(path, "cpu")
-            samples = load_samples(data, None, info.config.task, cache_dir=False)
+            models.append((path.name, info.model_name, model, info.config.task))
+        if not models:
+            models.append(untrained())
+        for label, model_name, model, task in models:
+            samples = load_samples(data, None, task, cache_dir=False)
             if len(samples) < max(BATCHES):
                 raise SystemExit(f"{data}: {len(samples)} samples, need {max(BATCHES)}")
             params = sum(p.numel() for p in model.parameters())
             for b in BATCHES:
                 batch = samples.batch(np.arange(b))
                 median, p95 = timed(
-                    lambda batch=batch, model=model: model.predict(batch), args.repeat
+                    lambda batch=batch, model=model: model.predict(batch),  # type: ignore[operator]
+                    args.repeat,
                 )
-                rows.append((path.name, info.model_name, params, b, median, p95))
+                rows.append((label, model_name, params, b, median, p95))
         # Building samples from tables: the same events, taken 8 at a time.
         run = next(iter(sorted(Path(data).glob("**/events.parquet")))).parent
         events = pq.read_table(run / "events.parquet")
         tracks = pq.read_table(run / "tracks.parquet")
         lanes = pq.read_table(run / "lanes.parquet")
         build = []
-        task = load_checkpoint(checkpoints[0], "cpu")[1].config.task
+        task = models[0][3]
         for b in BATCHES:
             ev = events.slice(0, b)
             tr = tracks.filter(pc.is_in(tracks["event_id"], ev["event_id"]))
@@ -137,6 +157,14 @@ def main() -> None:
         + "\n"
     )
     print(body)
+    write_figures(
+        args.json,
+        [
+            (f"inference latency, {name}, {b} target{'s' if b > 1 else ''}", f"{median:.1f} ms",
+             f"p95 {p95:.1f} ms; the target: {TARGET_MS:.0f} ms for 8")
+            for name, _, _, b, median, p95 in rows
+        ],
+    )  # fmt: skip
     if not args.no_doc:
         command = "python -m tools.bench_inference" + (
             "".join(f" --checkpoint {p}" for p in args.checkpoint) if args.checkpoint else ""

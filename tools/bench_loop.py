@@ -21,7 +21,7 @@ from pathlib import Path
 from cosim import nets
 from cosim.simulation import sumo_binary
 from cosim.sumo_options import sumo_args
-from tools.benchdoc import write_section
+from tools.benchdoc import write_figures, write_section
 
 
 def timed(cmd: list[str]) -> float:
@@ -38,6 +38,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--no-doc", action="store_true", help="print only, don't write docs/")
+    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     args = parser.parse_args()
     spec = nets.bundled(args.net)
     tmp = Path(tempfile.mkdtemp(prefix="bench_loop_"))
@@ -75,6 +76,18 @@ def main() -> None:
         f"**{med['cosim run (libsumo, recording)'] / ref:.2f}x**."
     )
     print(body)
+    steps = args.duration / 0.05
+    whole = med["cosim run (libsumo, recording)"]
+    write_figures(
+        args.json,
+        [
+            (
+                "loop: steps/s, `cosim run` recording (its stepping loop)",
+                f"{steps / run_json['wall_time']:,.0f}",
+                f"whole process {whole / ref:.2f}x the wall of bare sumo + FCD",
+            )
+        ],
+    )
     if not args.no_doc:
         write_section(
             "loop",

@@ -1,6 +1,8 @@
 """Benchmark `risk.pairwise_risk`: obstacle-frame risk evaluations per second on one core.
 
-    python -m tools.bench_risk      # writes its section of docs/benchmarks.md and docs/risk.md
+    python -m tools.bench_risk [--no-doc] [--json FIGURES.json]
+
+Writes its section of docs/benchmarks.md and docs/risk.md unless `--no-doc`.
 
 One obstacle-frame evaluation is p_i, cost_i and R_i of one obstacle in one frame (9 DRF
 samples, the overlap test, the cost), plus its share of R_0. Two scenes, each for 1 target x
@@ -27,6 +29,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
 
+import argparse  # noqa: E402
 import re  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
@@ -39,7 +42,7 @@ import numpy as np  # noqa: E402
 
 import risk  # noqa: E402
 from risk.reference import State, pair_risk  # noqa: E402
-from tools.benchdoc import write_section  # noqa: E402
+from tools.benchdoc import write_figures, write_section  # noqa: E402
 
 FIELDS = ("x", "y", "heading", "speed", "yaw_rate", "length", "width", "mass")
 N_OBSTACLES, N_FRAMES, N_TARGETS = 100, 200, 64
@@ -151,6 +154,10 @@ def in_reach(target: risk.VehicleStates, obstacles: risk.VehicleStates) -> float
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--no-doc", action="store_true", help="print only, don't write docs/")
+    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
+    args = parser.parse_args()
     rng = np.random.default_rng(2024)
     rows = []
     singles = {}
@@ -219,6 +226,19 @@ def main() -> None:
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs.\n\n" + header + "\n".join(lines) + "\n"
     )
     print(body)
+    write_figures(
+        args.json,
+        [
+            (
+                f"risk evaluations/s, {name}, {label}",
+                f"{rate / 1e6:.2f} M",
+                f"{rate / loop:,.0f}x the per-point Python loop ({loop / 1e3:.1f} k/s)",
+            )
+            for name, label, _, _, _, _, rate, loop in rows[:2]
+        ],
+    )
+    if args.no_doc:
+        return
     write_section(
         "risk", "Risk: obstacle-frame evaluations per second", "python -m tools.bench_risk", body
     )

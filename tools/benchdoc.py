@@ -7,6 +7,7 @@ rerunning a benchmark replaces only its section, so benchmarks can run in any or
 from __future__ import annotations
 
 import datetime as dt
+import json
 import os
 import platform
 import re
@@ -27,14 +28,27 @@ def machine() -> str:
     )
 
 
-def write_section(name: str, title: str, command: str, body: str) -> None:
-    """Replace (or append) the section `name` of docs/benchmarks.md.
+def write_figures(path: str | Path | None, rows: list[tuple[str, str, str]]) -> None:
+    """Hand a benchmark's headline figures to `tools.bench` (`--json PATH`; None: don't).
+
+    Args:
+        path: the JSON file to write, or None.
+        rows: (figure, value, against what: a ratio or a baseline, or "").
+    """
+    if path is not None:
+        figures = [{"figure": f, "value": v, "ratio": r} for f, v, r in rows]
+        Path(path).write_text(json.dumps({"rows": figures}, indent=1) + "\n")
+
+
+def write_section(name: str, title: str, command: str, body: str, top: bool = False) -> None:
+    """Replace (or add) the section `name` of docs/benchmarks.md.
 
     Args:
         name: stable key of the section, e.g. `risk`.
         title: heading shown in the document.
         command: the exact command that regenerates the section.
         body: markdown with the figures.
+        top: a new section goes first (after the header), not last.
     """
     today = dt.date.today().isoformat()
     section = (
@@ -46,6 +60,11 @@ def write_section(name: str, title: str, command: str, body: str) -> None:
     pattern = re.compile(
         rf"<!-- bench:{re.escape(name)} -->.*?<!-- /bench:{re.escape(name)} -->\n", re.S
     )
-    text = pattern.sub(lambda _: section, text) if pattern.search(text) else text + "\n" + section
+    if pattern.search(text):
+        text = pattern.sub(lambda _: section, text)
+    elif top and text.startswith(HEADER):
+        text = HEADER + "\n" + section + text[len(HEADER) :]
+    else:
+        text = text + "\n" + section
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text(text)
