@@ -186,7 +186,21 @@ def shard_executor(
             # A failed `cosim run` is not retried: it is deterministic and would fail again.
             task: Any = ray.remote(num_cpus=1, max_retries=0)(run_shard)
             slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-            yield (lambda shard, out: task.remote(shard, out).future()), slots
+
+            def submit(shard: Shard, out: Path) -> Future[Path]:
+                # A shard's own error, not Ray's wrapper of it with the remote traceback.
+                result: Future[Path] = Future()
+
+                def settle(ref: Future[Path]) -> None:
+                    try:
+                        result.set_result(ref.result())
+                    except Exception as err:
+                        result.set_exception(getattr(err, "cause", None) or err)
+
+                task.remote(shard, out).future().add_done_callback(settle)
+                return result
+
+            yield submit, slots
         finally:
             if started:
                 ray.shutdown()

@@ -65,8 +65,11 @@ def test_a_failed_shard_fails_the_dataset_and_leaves_the_callers_ray_up(tmp_path
 
     ray.init(num_cpus=2, include_dashboard=False)
     try:
-        with pytest.raises(RuntimeError, match="unknown network 'no_such_net'"):
+        with pytest.raises(RuntimeError) as err:
             build(tmp_path / "ds", ["no_such_net"], 1, backend="ray")
+        # The shard's own error (not Ray's wrapper with the remote traceback):
+        assert str(err.value).startswith("shard shard_0000 (no_such_net, seed 0) failed: ")
+        assert "unknown network 'no_such_net'" in str(err.value)
         assert ray.is_initialized()  # a Ray the caller started is the caller's to stop
     finally:
         ray.shutdown()
