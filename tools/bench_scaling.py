@@ -14,8 +14,9 @@ Each measured run is its own process pinned to one core with `taskset` (the data
 `--workers` cores); time per step is the run's own stepping-loop wall time (`run.json`) over
 its steps. At the smallest and the largest size of each sweep the same run is repeated under
 cProfile, and its own time (tottime) is summed per part of the loop, to name the part that
-dominates; the profiler runs from the first step on (`--profile-child`), so start-up and
-imports are left out. Writes docs/scaling.png and the `scaling` section of docs/benchmarks.md.
+dominates; the profiler runs from the first step to the end of the loop (`--profile-child`),
+so start-up, imports and the final report are left out. Writes docs/scaling.png and the
+`scaling` section of docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,6 +100,8 @@ def profile_child(path: Path, cosim_args: list[str]) -> None:
     """Run `cosim ARGS` in this process, profiling from its first simulation step to its exit."""
     import cProfile
 
+    import cosim.run
+    import cosim.scenario
     from cosim import cli
     from cosim.simulation import Simulation
 
@@ -110,8 +114,18 @@ def profile_child(path: Path, cosim_args: list[str]) -> None:
             profiler.enable()
         return step(self)
 
+    def stop_before(write: Callable[..., None]) -> Callable[..., None]:
+        def wrapped(*args: object, **kwargs: object) -> None:
+            profiler.disable()  # the loop is over: its summary and the report are not timed
+            write(*args, **kwargs)
+
+        return wrapped
+
     started: list[bool] = []
     Simulation.step = profiled_step  # type: ignore[method-assign,assignment]
+    # Both loops (free flow, hazards) end by writing run.json.
+    cosim.run.write_run_json = stop_before(cosim.run.write_run_json)
+    cosim.scenario.write_run_json = stop_before(cosim.scenario.write_run_json)
     sys.argv = ["cosim", *cosim_args]
     try:
         cli.main()
@@ -197,12 +211,13 @@ def plot(vehicles: dict[str, list[Point]], targets: list[Point], workers: dict[i
         ax.plot(v, ms, "o-", label=net)
         ax.plot(v, ms[0] / v[0] * v, ":", color=ax.lines[-1].get_color(), alpha=0.6)
     ax.set(xlabel="mean vehicles in the net", ylabel="ms per step (20 Hz)",
-           title="free-flow recording (dotted: linear)")  # fmt: skip
+           title="free-flow recording (dotted: proportional)")  # fmt: skip
     ax.legend()
     ax = axes[1]
     ax.plot([p.x for p in targets], [p.ms_per_step for p in targets], "o-")
     ax.set(xlabel="targets", ylabel="ms per step", title="hazard runs, ring_merge")
     ax.set_xscale("log", base=2)
+    ax.set_xticks([p.x for p in targets], [f"{p.x:g}" for p in targets])
     ax = axes[2]
     n = sorted(workers)
     ax.plot(n, [workers[w] for w in n], "o-", label="measured")
@@ -309,7 +324,8 @@ def main() -> None:
         + "\n".join(w_lines)
         + "\n\n### What dominates\n\n"
         "cProfile of the smallest and the largest run of each sweep, from the first step to "
-        "the end of the run (start-up left out): own time (tottime) summed per part.\n\n"
+        "the end of the loop (start-up and the final report left out): own time (tottime) "
+        "summed per part.\n\n"
         + "\n".join(profile_table([p for ps in vehicles.values() for p in ps] + targets))
         + "\n"
     )
