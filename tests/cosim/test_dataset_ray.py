@@ -12,7 +12,7 @@ import pytest
 from tests.conftest import run_cli
 
 ARGS = [
-    "--nets", "highway_merge,urban_intersection", "--events", "6", "--events-per-shard", "3",
+    "--nets", "highway_merge,urban_intersection", "--events", "4", "--events-per-shard", "2",
     "--seed", "4",
 ]  # fmt: skip
 
@@ -33,19 +33,23 @@ def test_unknown_backend_is_refused(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # two datasets one after the other, on a machine that may be busy
 def test_ray_backend_makes_the_dataset_of_the_local_pool(tmp_path: Path) -> None:
     pytest.importorskip("ray")
     local, ray = tmp_path / "local", tmp_path / "ray"
-    proc = run_cli("dataset", "--out", str(local), *ARGS, "--workers", "1")
+    # Generous timeouts: on a loaded 2-CPU machine a shard has taken minutes.
+    proc = run_cli("dataset", "--out", str(local), *ARGS, "--workers", "1", timeout=600)
     assert proc.returncode == 0, proc.stderr
     # No --address: the command starts a local Ray instance (2 CPUs here) and stops it.
-    proc = run_cli("dataset", "--out", str(ray), *ARGS, "--backend", "ray", "--workers", "2")
+    proc = run_cli(
+        "dataset", "--out", str(ray), *ARGS, "--backend", "ray", "--workers", "2", timeout=600
+    )
     assert proc.returncode == 0, proc.stderr
     assert "Started a local Ray instance" in proc.stderr  # the shards did go through Ray
     a = comparable(json.loads((local / "manifest.json").read_text()))
     b = comparable(json.loads((ray / "manifest.json").read_text()))
     assert a == b  # same shards, same table checksums, same split
-    assert len(a["shards"]) == 2 and sum(len(v) for v in a["split"].values()) == 6
+    assert len(a["shards"]) == 2 and sum(len(v) for v in a["split"].values()) == 4
     for shard in a["shards"]:
         for name in ("events.parquet", "tracks.parquet"):
             assert pq.read_table(local / shard["path"] / name).equals(

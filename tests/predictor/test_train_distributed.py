@@ -35,13 +35,14 @@ def job(*launcher: str, data: Path, out: Path) -> dict[str, object]:
     for var in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT"):
         env.pop(var, None)
     cmd = [*launcher, str(JOB), str(data), str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240, check=False)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=400, check=False)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
     report: dict[str, object] = json.loads((out / "curve.rank0.json").read_text())
     return report
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # two training jobs one after the other
 def test_two_processes_follow_the_single_process_loss_curve(
     dataset_dir: Path, tmp_path: Path
 ) -> None:
