@@ -412,7 +412,10 @@ def dataset_command(
     nets: Annotated[
         str, typer.Option(help="Comma-separated bundled networks, taken in turn per shard.")
     ] = "ring_merge,highway_merge,curved_road,urban_intersection",
-    workers: Annotated[int, typer.Option(help="Parallel SUMO processes.", min=1)] = 2,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Shards at once [local: 2; ray: the cluster's CPUs].", min=1),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Base seed; shard seeds derive from it.")] = 0,
     events_per_shard: Annotated[int, typer.Option(help="Events per shard (run).", min=1)] = 200,
     targets: Annotated[
@@ -421,13 +424,24 @@ def dataset_command(
     holdout_net: Annotated[
         str | None, typer.Option(help="Keep this network's events out of train/val/test.")
     ] = None,
+    backend: Annotated[
+        str, typer.Option(help="local (processes here) or ray (a Ray cluster; the cluster extra).")
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(help="With ray: the cluster [default: RAY_ADDRESS, else a local instance]."),
+    ] = None,
 ) -> None:
     """Generate a dataset: hazard runs in parallel processes, one shard each, a manifest.
 
     Rerun with the same arguments to finish an interrupted (even SIGKILLed) dataset: complete
-    shards whose files match their checksums are kept, the others are simulated again.
+    shards whose files match their checksums are kept, the others are simulated again. The
+    dataset is the same whichever backend and worker count made it.
     """
-    from cosim.dataset import build
+    from cosim.dataset import BACKENDS, build
+
+    if backend not in BACKENDS:
+        fail(f"unknown backend {backend!r}: use {' or '.join(BACKENDS)}", 2)
 
     names = [n.strip() for n in nets.split(",") if n.strip()]
     for name in names:
@@ -454,7 +468,7 @@ def dataset_command(
         try:
             manifest = build(
                 out, names, events, workers, seed, events_per_shard, holdout_net, progress,
-                targets, notice,
+                targets, notice, backend, address,
             )  # fmt: skip
         except RuntimeError as err:
             fail(str(err))
@@ -516,7 +530,13 @@ def train_command(
         ),
     ] = "",
 ) -> None:
-    """Train a trajectory predictor on recorded events (best and last checkpoints in --out)."""
+    """Train a trajectory predictor on recorded events (best and last checkpoints in --out).
+
+    Under `torchrun` (`torchrun --nproc_per_node 2 -m cosim train ...`) it trains with
+    DistributedDataParallel; --batch-size is then the global batch, and only rank 0 reports.
+    """
+    import os
+
     import torch
 
     from predictor.config import ModelConfig, model_config
@@ -543,7 +563,8 @@ def train_command(
         TextColumn("{task.fields[terms]}"),
         TimeElapsedColumn(),
     )
-    with Progress(*columns, console=err_console, transient=False) as bar:
+    reporting = int(os.environ.get("RANK", "0")) == 0  # under torchrun, rank 0 speaks
+    with Progress(*columns, console=err_console, transient=False, disable=not reporting) as bar:
         task = bar.add_task(model, total=epochs, epoch="", terms="")
 
         def progress(p: TrainProgress) -> None:
@@ -572,6 +593,8 @@ def train_command(
             fail(str(err))
         except OSError as err:  # a full disk: the last complete epoch stays (see train.py)
             fail(f"{out}: could not write the checkpoints ({err})")
+    if not reporting:
+        return
     console.print(
         f"best epoch {result.best_epoch + 1}: val {result.best_metric:.2f} -> {result.best}",
         highlight=False,
