@@ -9,7 +9,7 @@ and says so in its table.
 
 The issue's target: the small risk-aware model predicts 8 targets in under 20 ms, so that it
 runs inside a 20 Hz loop. Samples are real: a short `cosim run` on `ring_merge` (or `--data`).
-Reported per model and batch size: the median and 95th percentile wall time of `predict`
+Reported per model and batch size: the median and 95th percentile CPU time of `predict`
 (encoder, decoder, NMS) and, separately, of building the batch from the tables
 (`predictor.samples.samples_from_tables`, risk features included), which a live loop pays too.
 The process is pinned to one core and torch to one thread before anything is timed.
@@ -50,14 +50,18 @@ TARGET_MS = 20.0
 
 
 def timed(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
-    """Median and 95th percentile wall time of `fn` (ms) over `repeat` calls after 3 warm-ups."""
+    """Median and 95th percentile CPU time of `fn` (ms) over `repeat` calls after 3 warm-ups.
+
+    The process's CPU time (one thread): on a shared machine far steadier than wall time,
+    and on an idle core the same.
+    """
     for _ in range(3):
         fn()
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append((time.perf_counter() - t0) * 1e3)
+        times.append((time.process_time() - t0) * 1e3)
     times.sort()
     return statistics.median(times), times[min(len(times) - 1, int(0.95 * len(times)))]
 
@@ -136,7 +140,8 @@ def main() -> None:
         lines.append(f"| {name} | {model_name} | {params:,} | {b} | {median:.1f} | {p95:.1f} |")
     lines += [
         "",
-        "Building the samples from the tables (agent frames, map polylines, risk features):",
+        "Building the samples from the tables (agent frames, map polylines, risk features, and"
+        " the future and its risk, which the loop's `samples_from_history` does without):",
         "",
         "| targets | build median (ms) | p95 (ms) |",
         "|---:|---:|---:|",
@@ -150,7 +155,7 @@ def main() -> None:
         else "No risk_aware checkpoint measured."
     )
     body = (
-        f"One core, one torch thread, {args.repeat} calls after 3 warm-ups, wall time. "
+        f"One core, one torch thread, {args.repeat} calls after 3 warm-ups, CPU time. "
         + verdict
         + "\n\n"
         + "\n".join(lines)
