@@ -100,10 +100,13 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
          "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    deadline = time.time() + 60
-    while time.time() < deadline and not (out / "lanes.parquet").exists():
+    # Interrupt once rows are being written (the first batch of the trajectories file is on
+    # disk), not after a fixed time: on a busy machine the start alone can take seconds.
+    deadline = time.time() + 120
+    while time.time() < deadline and not any(
+        f.stat().st_size > 0 for f in out.glob(".trajectories.parquet.*.tmp")
+    ):
         time.sleep(0.2)
-    time.sleep(3.0)  # let it record a few thousand rows
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
