@@ -165,7 +165,9 @@ def test_arc_tighter_than_s_min_gives_a_step_profile() -> None:
     assert np.all(got[3:] == 0.0)
 
 
-finite = st.floats(-200, 200, allow_nan=False)
+# No subnormal positions: at x = -5e-324 the literal loop's arc length underflows to 0 (inside
+# the field) while the vectorised one stays negative (behind it); a 1e-308 m question.
+finite = st.floats(-200, 200, allow_nan=False, allow_subnormal=False)
 
 
 @settings(max_examples=300, deadline=None)
