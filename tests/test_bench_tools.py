@@ -24,6 +24,8 @@ def test_write_section_replaces_its_own_and_puts_a_new_top_one_first(
     assert text.index("bench:summary") < text.index("bench:a") < text.index("bench:b")
     assert "first again" in text and "first\n" not in text
     assert text.count("<!-- bench:a -->") == 1
+    benchdoc.write_section("c", "C", "python -m tools.x --json /tmp/f.json --n 3", "body")
+    assert "Command: `python -m tools.x --n 3`" in doc.read_text()  # not the hand-over file
 
 
 def test_figures_round_trip_through_the_suite(tmp_path: Path) -> None:

@@ -51,6 +51,7 @@ def write_section(name: str, title: str, command: str, body: str, top: bool = Fa
         top: a new section goes first (after the header), not last.
     """
     today = dt.date.today().isoformat()
+    command = re.sub(r" --json \S+", "", command)  # tools.bench's hand-over file, not a setting
     section = (
         f"<!-- bench:{name} -->\n## {title}\n\n"
         f"Command: `{command}`  \nMachine: {machine()}  \nDate: {today}\n\n"
