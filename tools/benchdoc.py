@@ -54,6 +54,7 @@ def write_section(
         doc: the markdown file (created with the benchmarks header if missing).
     """
     today = dt.date.today().isoformat()
+    command = re.sub(r" --json \S+", "", command)  # tools.bench's hand-over file, not a setting
     section = (
         f"<!-- bench:{name} -->\n## {title}\n\n"
         f"Command: `{command}`  \nMachine: {machine()}  \nDate: {today}\n\n"
