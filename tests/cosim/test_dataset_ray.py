@@ -59,7 +59,8 @@ def test_ray_backend_makes_the_dataset_of_the_local_pool(tmp_path: Path) -> None
             json.loads((d / shard["path"] / "run.json").read_text())["config"] for d in (local, ray)
         ]
         assert config[0] == config[1]
-    assert not list(ray.glob(".*"))  # no temporary shard left
+    # No temporary shard left; `.lock` stays by design (the build's flock, `cosim.dataset`).
+    assert [p.name for p in ray.glob(".*")] == [".lock"]
 
 
 @pytest.mark.slow
