@@ -41,7 +41,7 @@ def write_figures(path: str | Path | None, rows: list[tuple[str, str, str]]) -> 
 
 
 def write_section(
-    name: str, title: str, command: str, body: str, top: bool = False, doc: Path = DOC
+    name: str, title: str, command: str, body: str, top: bool = False, doc: Path | None = None
 ) -> None:
     """Replace (or add) the section `name` of `doc` (default docs/benchmarks.md).
 

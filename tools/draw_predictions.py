@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from matplotlib.axes import Axes
 
+import risk
 from predictor.evaluation import (
     ModelResult,
     common_task,
@@ -39,7 +40,7 @@ from predictor.evaluation import (
 from predictor.features import AGENT_LAYOUT, COLLISION_GROUPS, MAP_LAYOUT, OTHERS_LAYOUT
 from predictor.safety import ground_truth_risk
 from predictor.samples import Samples, load_samples
-from tools.draw_event import COLOURS, footprint
+from tools.draw_event import COLOURS
 
 GREEN = "#2ca02c"
 
@@ -71,7 +72,7 @@ def draw_scene(ax: Axes, samples: Samples, e: int, radius: float) -> None:
         heading = np.arctan2(
             a[-1, AGENT_LAYOUT.index("heading_sin")], a[-1, AGENT_LAYOUT.index("heading_cos")]
         )
-        box = footprint(
+        box = risk.footprint_outline(
             a[-1, ix], a[-1, iy], heading,
             a[-1, AGENT_LAYOUT.index("length")], a[-1, AGENT_LAYOUT.index("width")],
         )  # fmt: skip
