@@ -53,6 +53,7 @@ def write_section(
         top: a new section goes first (after the header), not last.
         doc: the markdown file (created with the benchmarks header if missing).
     """
+    doc = DOC if doc is None else doc  # read at call time: tests point DOC elsewhere
     today = dt.date.today().isoformat()
     command = re.sub(r" --json \S+", "", command)  # tools.bench's hand-over file, not a setting
     section = (
