@@ -108,7 +108,7 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
     ):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=240)  # shutdown on a loaded machine has taken > 60 s
     assert proc.returncode == 130, err
     doc = json.loads((out / "run.json").read_text())
     assert doc["summary"]["interrupted"] is True
