@@ -99,6 +99,9 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
         [sys.executable, "-m", "cosim", "run", "--net", "ring_merge", "--duration", "3000",
          "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # A suite started in the background of a non-interactive shell ignores SIGINT, and a
+        # child inherits that: give it the default disposition, as a terminal would.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     # Interrupt once rows are being written (the first batch of the trajectories file is on
     # disk), not after a fixed time: on a busy machine the start alone can take seconds.
@@ -108,7 +111,7 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
     ):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=240)  # shutdown on a loaded machine has taken > 60 s
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     doc = json.loads((out / "run.json").read_text())
     assert doc["summary"]["interrupted"] is True
