@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.simulation import Frame
+from predictor.features import COLLISION_GROUPS, collision_group
 
 WINDOW_BEFORE = 100
 """Frames before the onset (5 s at 20 Hz)."""
@@ -28,19 +29,14 @@ STEER_THRESHOLD = 0.5
 HOLD_FRAMES = 3
 """Frames (0.15 s) a braking deceleration must last to count (not a one-step glitch)."""
 
-COLLISION_BINS = ("non_collision", "collision_1s", "collision_2s", "collision_5s")
-"""Groups by the time of first contact after onset: none, (0, 1], (1, 2], (2, 5] s."""
+COLLISION_BINS = COLLISION_GROUPS
+"""Groups by the time of first contact after onset: none, (0, 1], (1, 2], (2, 5] s (the
+metrics' groups, `predictor.features`)."""
 
 
 def collision_bin(collision_time: float | None) -> str:
     """The collision-time group of an event (`COLLISION_BINS`)."""
-    if collision_time is None or not np.isfinite(collision_time) or collision_time > 5.0:
-        return "non_collision"
-    if collision_time <= 1.0:
-        return "collision_1s"
-    if collision_time <= 2.0:
-        return "collision_2s"
-    return "collision_5s"
+    return COLLISION_GROUPS[collision_group(collision_time)]
 
 
 def first_sustained(mask: np.ndarray, hold: int) -> int | None:
