@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from predictor.baselines import PHYSICS_MODELS
 from predictor.evaluation import merge_metrics, read_metrics
 from predictor.features import COLLISION_GROUPS
 from predictor.tables import (
@@ -68,7 +69,7 @@ class Experiment:
     @property
     def learned(self) -> bool:
         """Whether it is trained (not a physics model)."""
-        return self.model not in ("cv", "ca")
+        return self.model not in PHYSICS_MODELS
 
 
 EXPERIMENTS: tuple[Experiment, ...] = (
