@@ -21,7 +21,7 @@ from predictor.config import ModelConfig, TaskConfig
 from predictor.features import AGENT_LAYOUT
 from predictor.layers import mlp
 from predictor.losses import LossTerms, winner_takes_all_loss
-from predictor.prediction import Prediction
+from predictor.prediction import Prediction, inference
 from predictor.samples import Batch
 
 PHYSICS_MODELS = ("cv", "ca")
@@ -120,12 +120,7 @@ class RecurrentPredictor(nn.Module):
         rows = torch.arange(order.shape[0], device=order.device)[:, None]
         return Prediction(output.trajectories[rows, order], probs[rows, order])
 
-    @torch.no_grad()
     def predict(self, batch: Batch) -> Prediction:
         """Predict every target of the batch (eval mode, no gradients)."""
-        was_training = self.training
-        self.eval()
-        try:
+        with inference(self):
             return self.prediction_from(self(batch))
-        finally:
-            self.train(was_training)

@@ -139,7 +139,8 @@ class DecoderLayer(nn.Module):
         t_r: torch.Tensor | None,
         ctx: _Context,
         anchor: torch.Tensor,
-    ) -> tuple[torch.Tensor, LayerPrediction]:
+        heads: bool = True,
+    ) -> tuple[torch.Tensor, LayerPrediction | None]:
         """One layer.
 
         Args:
@@ -149,6 +150,7 @@ class DecoderLayer(nn.Module):
             t_r: risk intention embeddings T^r `(B, N_risk, D)` (None without ERQ).
             ctx: the scene context.
             anchor: `(N_end, Tf, 7)` prior paths the trajectory head's output is added to.
+            heads: run the prediction heads (else the predictions are None).
 
         Returns:
             The combined feature Q_i `(B, N_end, N_risk, D)` and this layer's predictions.
@@ -171,6 +173,8 @@ class DecoderLayer(nn.Module):
             combined = self.combine(torch.cat([ext_t, ext_r], dim=-1))
         else:
             combined = c_t[:, :, None]
+        if not heads:
+            return combined, None
         b, n_end, n_risk, _ = combined.shape
         flat = combined.reshape(b, n_end * n_risk, -1)
         raw = self.traj_head(flat).view(b, n_end, n_risk, self.tf, -1)
@@ -251,8 +255,14 @@ class IntentionDecoder(nn.Module):
         velocity = (self.intention_points / t[-1])[:, None].expand_as(position)
         return trajectory_anchor(position, velocity)
 
-    def forward(self, enc: SceneEncoding) -> list[LayerPrediction]:
-        """Every layer's predictions (the last is the model's output)."""
+    def forward(self, enc: SceneEncoding, every_layer: bool = True) -> list[LayerPrediction]:
+        """Every layer's predictions (the last is the model's output).
+
+        Args:
+            enc: the scene encoding.
+            every_layer: False: only the last layer's heads run and only its predictions are
+                returned (inference: the earlier ones feed only the training loss).
+        """
         ctx = self._context(enc)
         b, d = ctx.agents.shape[0], self.config.d_decoder
         t_t = self.endpoint_embed(sine_embedding(self.intention_points, d))[None].expand(b, -1, -1)
@@ -265,9 +275,11 @@ class IntentionDecoder(nn.Module):
             q_r = torch.zeros_like(t_r)
         anchor = self.anchor()
         out = []
-        for layer in self.layers:
-            combined, prediction = layer(q_t, q_r, t_t, t_r, ctx, anchor)
-            out.append(prediction)
+        last = len(self.layers) - 1
+        for i, layer in enumerate(self.layers):
+            combined, prediction = layer(q_t, q_r, t_t, t_r, ctx, anchor, every_layer or i == last)
+            if prediction is not None:
+                out.append(prediction)
             q_t = combined.mean(dim=2)
             if q_r is not None:
                 q_r = combined.mean(dim=1)

@@ -142,6 +142,11 @@ class PolylineEncoder(nn.Module):
 
     MLP on the valid points, max-pool, concatenate the pooled feature back onto every point,
     a second MLP, max-pool, output MLP. Polylines without a valid point encode to 0.
+
+    Computed on the valid points only (most points are padding), and without forming the
+    concatenation: the second MLP's first layer is split into the point part and the pooled
+    part, the latter applied once per polyline. Both MLPs end in a ReLU, so their outputs are
+    >= 0 and a max-pool into zeros equals the max over the valid points.
     """
 
     def __init__(self, d_in: int, d_hidden: int, d_out: int, n_layers: int) -> None:
@@ -149,6 +154,7 @@ class PolylineEncoder(nn.Module):
         self.pre = mlp([d_in] + [d_hidden] * n_layers, final_activation=True)
         self.post = mlp([2 * d_hidden] + [d_hidden] * n_layers, final_activation=True)
         self.out = mlp([d_hidden, d_hidden, d_out])
+        self.d_hidden = d_hidden
         self.d_out = d_out
 
     def forward(self, points: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -161,21 +167,32 @@ class PolylineEncoder(nn.Module):
         Returns:
             `(B, K, d_out)`.
         """
-        neg = torch.finfo(points.dtype).min
-        # The MLPs run on the valid points only (most points are padding).
-        flat = self.pre(points[valid])
-        x = points.new_zeros((*valid.shape, flat.shape[-1]))
-        x[valid] = flat
-        pooled = x.masked_fill(~valid[..., None], neg).max(dim=2).values
-        both = torch.cat([x, pooled[:, :, None].expand_as(x)], dim=-1)
-        flat = self.post(both[valid])
-        x = points.new_zeros((*valid.shape, flat.shape[-1]))
-        x[valid] = flat
-        pooled = x.masked_fill(~valid[..., None], neg).max(dim=2).values
-        any_valid = valid.any(dim=-1)
-        out = points.new_zeros((*any_valid.shape, self.d_out))
+        b, k, p = valid.shape
+        h = self.d_hidden
+        where = valid.reshape(-1).nonzero().squeeze(1)  # (n,) flat point indices
+        polyline = where // p  # (n,) flat polyline index in B * K
+        x = self.pre(points.reshape(b * k * p, -1)[where])  # (n, H), >= 0
+        pooled = _max_pool(x, polyline, b * k)
+        first = self.post[0]
+        assert isinstance(first, nn.Linear)
+        y = functional.linear(x, first.weight[:, :h]) + functional.linear(
+            pooled, first.weight[:, h:], first.bias
+        ).index_select(0, polyline)
+        y = self.post[1:](y)  # (n, H), >= 0
+        pooled = _max_pool(y, polyline, b * k)
+        any_valid = valid.any(dim=-1).reshape(-1)
+        out = points.new_zeros((b * k, self.d_out))
         out[any_valid] = self.out(pooled[any_valid])
-        return out
+        return out.view(b, k, self.d_out)
+
+
+def _max_pool(x: torch.Tensor, group: torch.Tensor, n_groups: int) -> torch.Tensor:
+    """Per group the elementwise max of the rows of `x` `(n, D)` (all >= 0): `(n_groups, D)`.
+
+    Groups without a row give 0.
+    """
+    out = x.new_zeros((n_groups, x.shape[1]))
+    return out.scatter_reduce_(0, group[:, None].expand_as(x), x, "amax", include_self=True)
 
 
 class EncoderLayer(nn.Module):

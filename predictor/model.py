@@ -18,7 +18,7 @@ from predictor.decoder import IntentionDecoder, LayerPrediction
 from predictor.encoder import SceneEncoder, SceneEncoding
 from predictor.features import TRAJECTORY_LAYOUT
 from predictor.losses import LossTerms, risk_aware_loss
-from predictor.prediction import Prediction, batch_nms
+from predictor.prediction import Prediction, batch_nms, inference
 from predictor.samples import Batch
 
 _XY = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y")
@@ -26,7 +26,10 @@ _XY = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y")
 
 @dataclass(frozen=True)
 class ModelOutput:
-    """A forward pass: the encoding (with the dense future) and every decoder layer's output."""
+    """A forward pass: the encoding (with the dense future) and the decoder layers' outputs.
+
+    Every layer's from `forward` (the losses use them all); only the last one's in `predict`.
+    """
 
     encoding: SceneEncoding
     layers: list[LayerPrediction]
@@ -100,12 +103,8 @@ class RiskAwarePredictor(nn.Module):
             risk_query=risk_query,
         )
 
-    @torch.no_grad()
     def predict(self, batch: Batch) -> Prediction:
         """Predict every target of the batch in one call (eval mode, no gradients)."""
-        was_training = self.training
-        self.eval()
-        try:
-            return self.prediction_from(self(batch))
-        finally:
-            self.train(was_training)
+        with inference(self):
+            encoding = self.encoder(batch)
+            return self.prediction_from(ModelOutput(encoding, self.decoder(encoding, False)))

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 import torch
+from torch import nn
 
 from predictor._types import FloatArray
 from predictor.samples import Batch, to_world_frame
@@ -52,6 +55,24 @@ class Predictor(Protocol):
         ...
 
 
+@contextmanager
+def inference(module: nn.Module) -> Iterator[None]:
+    """Run the block in eval mode without autograd; the module's mode is restored after.
+
+    `Module.train(mode)` walks every submodule (about 3 ms for the small model, each way):
+    a model already in eval mode, as in the live loop, is left alone.
+    """
+    was_training = module.training
+    if was_training:
+        module.eval()
+    try:
+        with torch.inference_mode():
+            yield
+    finally:
+        if was_training:
+            module.train()
+
+
 def batch_nms(
     trajectories: torch.Tensor, scores: torch.Tensor, n_modes: int, distance: float
 ) -> torch.Tensor:
@@ -75,14 +96,16 @@ def batch_nms(
         raise ValueError(f"batch_nms: cannot keep {n_modes} of {q} modes")
     order = scores.argsort(dim=1, descending=True)
     ends = torch.gather(trajectories[:, :, -1, :2], 1, order[..., None].expand(-1, -1, 2))
+    near = torch.cdist(ends, ends) < distance  # (B, Q, Q), in score order
     kept = torch.zeros(b, q, dtype=torch.bool, device=scores.device)
     count = torch.zeros(b, dtype=torch.long, device=scores.device)
     for i in range(q):
-        near = (ends - ends[:, i : i + 1]).norm(dim=-1) < distance  # (B, Q)
-        suppressed = (near & kept).any(dim=1)
+        suppressed = (near[:, i] & kept).any(dim=1)
         take = ~suppressed & (count < n_modes)
         kept[:, i] = take
         count += take.long()
+        if i + 1 >= n_modes and bool((count >= n_modes).all()):
+            break  # every scene is full: the rest would not be taken
     # Fill up with the best suppressed modes: rank kept first, then by score order.
     rank = torch.arange(q, device=scores.device)[None].expand(b, -1) + q * (~kept).long()
     picked = rank.argsort(dim=1)[:, :n_modes]

@@ -6,6 +6,7 @@ import torch
 
 from predictor.config import ModelConfig, model_config
 from predictor.features import RISK_CHANNELS, TRAJECTORY_LAYOUT
+from predictor.layers import PolylineEncoder
 from predictor.model import RiskAwarePredictor
 from predictor.prediction import batch_nms
 from predictor.samples import Samples
@@ -119,3 +120,60 @@ def test_nms_fills_up_with_the_best_suppressed() -> None:
     assert keep.tolist() == [[0, 2, 4, 1]]
     with pytest.raises(ValueError, match="cannot keep 6 of 5"):
         batch_nms(traj, scores, n_modes=6, distance=2.5)
+
+
+def _greedy_nms(ends: np.ndarray, scores: np.ndarray, n_modes: int, distance: float) -> list[int]:
+    """One scene's NMS, written out as MTR's loop: the reference `batch_nms` must equal."""
+    order = np.argsort(-scores, kind="stable")
+    kept: list[int] = []
+    for q in order:
+        close = [np.hypot(*(ends[q] - ends[k])) < distance for k in kept]
+        if len(kept) < n_modes and not any(close):
+            kept.append(int(q))
+    rest = [int(q) for q in order if q not in kept]
+    return (kept + rest)[:n_modes]
+
+
+def test_nms_matches_the_greedy_loop() -> None:
+    rng = np.random.default_rng(3)
+    b, q = 16, 48
+    ends = rng.normal(0.0, 4.0, (b, q, 2))
+    ends[:, ::3] = ends[:, 1::3] + 0.5  # pairs of near-duplicates, as the risk queries make
+    scores = rng.random((b, q))
+    traj = torch.zeros(b, q, 5, 2, dtype=torch.float64)
+    traj[:, :, -1] = torch.from_numpy(ends)
+    keep = batch_nms(traj, torch.from_numpy(scores), n_modes=6, distance=2.5).numpy()
+    for i in range(b):
+        assert keep[i].tolist() == _greedy_nms(ends[i], scores[i], 6, 2.5)
+
+
+def _reference_pointnet(
+    enc: PolylineEncoder, points: torch.Tensor, valid: torch.Tensor
+) -> torch.Tensor:
+    """MTR's PointNet as written there: dense tensors, masked max-pool, the concatenation."""
+    neg = torch.finfo(points.dtype).min
+    x = points.new_zeros((*valid.shape, enc.d_hidden))
+    x[valid] = enc.pre(points[valid])
+    pooled = x.masked_fill(~valid[..., None], neg).max(dim=2).values
+    both = torch.cat([x, pooled[:, :, None].expand_as(x)], dim=-1)
+    x = points.new_zeros((*valid.shape, enc.d_hidden))
+    x[valid] = enc.post(both[valid])
+    pooled = x.masked_fill(~valid[..., None], neg).max(dim=2).values
+    any_valid = valid.any(dim=-1)
+    out = points.new_zeros((*any_valid.shape, enc.d_out))
+    out[any_valid] = enc.out(pooled[any_valid])
+    return out
+
+
+def test_polyline_encoder_is_mtrs_pointnet() -> None:
+    torch.manual_seed(0)
+    enc = PolylineEncoder(7, 32, 16, 3)
+    points = torch.randn(3, 5, 10, 7)
+    valid = torch.rand(3, 5, 10) < 0.6
+    valid[0, 1] = False  # a polyline without a valid point encodes to 0
+    valid[1, 2] = False
+    valid[1, 2, 4] = True  # one of a single point
+    got = enc(points, valid)
+    assert got.shape == (3, 5, 16)
+    torch.testing.assert_close(got, _reference_pointnet(enc, points, valid), rtol=1e-5, atol=1e-6)
+    assert torch.equal(got[0, 1], torch.zeros(16))

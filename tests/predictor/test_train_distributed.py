@@ -61,14 +61,15 @@ def test_two_processes_follow_the_single_process_loss_curve(
     assert [(s["epoch"], s["step"]) for s in steps1] == [(s["epoch"], s["step"]) for s in steps2]
     # Without dropout, a step of the two ranks is the single process's step on the same global
     # batch, gradients averaged: only the order of the float32 sums differs (the batch mean of
-    # one process, the all-reduce of two), measured 0 to 1.2e-7 relative over these 6 steps.
-    # 1e-5 leaves room for other CPUs' arithmetic and nothing more: a step on another pair of
+    # one process, the all-reduce of two, and each rank's batch padded to its own sample),
+    # measured up to 2e-5 relative over these 6 steps (Adam's normalised steps amplify the
+    # rounding). 1e-4 leaves room for that and nothing more: a step on another pair of
     # samples (a wrong share of the shuffled order) changes the loss by percents.
     for key in ("total", "reg", "cls"):
         a = np.array([s[key] for s in steps1])
         b = np.array([s[key] for s in steps2])
-        np.testing.assert_allclose(b, a, rtol=1e-5, err_msg=key)
-    np.testing.assert_allclose(two["history"], one["history"], rtol=1e-5)
+        np.testing.assert_allclose(b, a, rtol=1e-4, err_msg=key)
+    np.testing.assert_allclose(two["history"], one["history"], rtol=1e-4)
     assert two["best_epoch"] == one["best_epoch"]
     # Only rank 0 reports; every rank returns the same result.
     rank1 = json.loads((tmp_path / "two" / "curve.rank1.json").read_text())
