@@ -79,6 +79,17 @@ def flush_tiny(field: FloatArray) -> FloatArray:
     return field
 
 
+def negate_in_place(a: FloatArray) -> None:
+    """`a *= -1`, safe on every view.
+
+    Not `np.negative(a, out=a)`: numpy 2.4.6 negates the wrong elements in place when the
+    inner stride is 8 float64 (or 4 float32) elements, e.g. a column `(9, 1)` of a `(9, 8)`
+    array, as the field kernels get for one straight (or one curved) obstacle-frame among 8
+    (`tests/risk/test_field.py::test_kernels_on_every_view`).
+    """
+    np.multiply(a, -1.0, out=a)
+
+
 def straight_field(
     x: FloatArray,
     y: FloatArray,
@@ -118,7 +129,7 @@ def straight_field(
     y /= x
     np.square(y, out=y)
     np.minimum(y, _EXP_CLAMP, out=y)
-    np.negative(y, out=y)
+    negate_in_place(y)
     np.exp(y, out=y)
     q *= y
     return q
@@ -231,7 +242,7 @@ def curved_field(
     w /= sigma_kappa
     np.square(w, out=w)
     np.minimum(w, _EXP_CLAMP, out=w)
-    np.negative(w, out=w)
+    negate_in_place(w)
     np.exp(w, out=w)
     q *= w
     return q

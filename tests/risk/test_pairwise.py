@@ -368,3 +368,20 @@ def test_concurrent_threads_get_their_own_workspace() -> None:
             results = list(pool.map(lambda s: risk.pairwise_risk(*s).R, scenes))
             for got, want in zip(results, expected, strict=True):
                 np.testing.assert_array_equal(got, want)
+
+
+def test_every_mix_of_straight_and_turning_frames_matches_the_formula() -> None:
+    # The kernels get the straight and the turning obstacle-frames of a block as column
+    # views of one (9, m) workspace: one straight frame among 8 once hit a numpy bug
+    # (in-place `np.negative` on an inner stride of 8 float64 gave the wrong elements).
+    obstacle = car(x=14.0, y=1.2, heading=0.1, speed=9.0)
+    for m in range(1, 19):
+        for n_straight in range(m + 1):
+            yaw = np.where(np.arange(m) < n_straight, 0.0, 0.08)
+            target = VehicleStates(0.0, 0.0, 0.0, 12.0, yaw, 4.5, 1.8, 1500.0)
+            r = risk.pairwise_risk(target, frames(obstacle, 1, m))
+            for f in range(m):
+                p, _, _ = pair_risk(
+                    as_tuple(target, (f,)), as_tuple(frames(obstacle, 1, m), (0, f))
+                )
+                assert r.p[0, f] == pytest.approx(p, rel=1e-9), (m, n_straight, f)
