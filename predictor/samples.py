@@ -464,6 +464,94 @@ def _states(w: _Window, rows: IntArray, frames: IntArray, masses: FloatArray) ->
     )
 
 
+def _history_features(
+    history: Mapping[str, FloatArray],
+    valid: BoolArray,
+    type_of: IntArray,
+    role_of: IntArray,
+    mass: FloatArray,
+    origin: FloatArray,
+    task: TaskConfig,
+) -> tuple[AnyArray, AnyArray]:
+    """The agent features and the risk input R of agents over the history steps.
+
+    Leading axes `...` batch samples (none for one sample, `(E,)` for E targets); agent 0 of
+    each is its target. Entries where `valid` is False are zeroed; their states must still
+    be numbers (a positive length and width) for the risk code.
+
+    Args:
+        history: `_STATE_COLUMNS` of the agents, world frame, each `(..., n, Th)`.
+        valid: `(..., n, Th)` the agent is on the road.
+        type_of: `(..., n)` index into `VEHICLE_TYPES`.
+        role_of: `(..., n)` index into `ROLES`.
+        mass: `(..., n)` kg.
+        origin: `(..., 3)` the target's world x, y (m), heading (rad) at t0.
+        task: the sample definition.
+
+    Returns:
+        agents `(..., n, Th, len(AGENT_LAYOUT))` and risk `(..., n, Th, len(RISK_LAYOUT))`,
+        float32.
+    """
+    o = np.moveaxis(np.asarray(origin, np.float64), -1, 0)[..., None, None]  # (3, ..., 1, 1)
+    xy = to_agent_frame(np.stack([history["x"], history["y"]], axis=-1), o)
+    rel_heading = _wrap(history["heading"] - o[2])
+    cos_h, sin_h = np.cos(rel_heading), np.sin(rel_heading)
+    speed, accel = history["speed"], history["accel"]
+    times = np.broadcast_to(task.history_times, valid.shape)
+    values: dict[str, AnyArray] = {
+        "x": xy[..., 0],
+        "y": xy[..., 1],
+        "heading_sin": sin_h,
+        "heading_cos": cos_h,
+        "vx": speed * cos_h,
+        "vy": speed * sin_h,
+        "ax": accel * cos_h,
+        "ay": accel * sin_h,
+        "yaw_rate": history["yaw_rate"],
+        "length": history["length"],
+        "width": history["width"],
+        "time": times,
+    }
+    for k, t in enumerate(VEHICLE_TYPES):
+        values[f"type_{t}"] = np.broadcast_to((type_of == k)[..., None], valid.shape)
+    for k, role in enumerate(ROLES):
+        values[f"role_{role}"] = np.broadcast_to((role_of == k)[..., None], valid.shape)
+    agents = (AGENT_LAYOUT.stack(values) * valid[..., None]).astype(np.float32)
+
+    # Risk input R: each target against its agents over the history.
+    states = risk.VehicleStates(
+        x=history["x"],
+        y=history["y"],
+        heading=history["heading"],
+        speed=np.maximum(speed, 0.0),
+        yaw_rate=history["yaw_rate"],
+        length=history["length"],
+        width=history["width"],
+        mass=np.broadcast_to(mass[..., None], valid.shape),
+    )
+    feats = risk.risk_features(
+        _take_agents(states, slice(0, 1), squeeze=True),
+        _take_agents(states, slice(1, None)),
+        valid=valid[..., 1:, :],
+    )
+    channels = np.concatenate([feats.target[..., None, :, :], feats.agents], axis=-3)
+    risk_values = {name: channels[..., RISK_CHANNELS.index(name)] for name in RISK_CHANNELS.fields}
+    risk_values["time"] = times
+    risk_in = (RISK_LAYOUT.stack(risk_values) * valid[..., None]).astype(np.float32)
+    return agents, risk_in
+
+
+def _take_agents(
+    states: risk.VehicleStates, agents: slice, squeeze: bool = False
+) -> risk.VehicleStates:
+    """States `(..., n, T)` of a slice of the agent axis (without it when `squeeze`)."""
+    out = {}
+    for f in fields(risk.VehicleStates):
+        a = getattr(states, f.name)[..., agents, :]
+        out[f.name] = a[..., 0, :] if squeeze else a
+    return risk.VehicleStates(**out)
+
+
 def _event_sample(
     event_id: int,
     collision_time: float | None,
@@ -501,46 +589,18 @@ def _event_sample(
 
     sel = np.ix_(rows, hist)
     valid_h = w.valid[sel]
-    xy = to_agent_frame(np.stack([w.x[sel], w.y[sel]], axis=-1), origin)
-    rel_heading = _wrap(w.heading[sel] - origin[2])
-    cos_h, sin_h = np.cos(rel_heading), np.sin(rel_heading)
-    speed, accel = w.speed[sel], w.accel[sel]
-    times = np.broadcast_to(task.history_times, (n, len(hist)))
-    values: dict[str, AnyArray] = {
-        "x": xy[..., 0],
-        "y": xy[..., 1],
-        "heading_sin": sin_h,
-        "heading_cos": cos_h,
-        "vx": speed * cos_h,
-        "vy": speed * sin_h,
-        "ax": accel * cos_h,
-        "ay": accel * sin_h,
-        "yaw_rate": w.yaw_rate[sel],
-        "length": w.length[sel],
-        "width": w.width[sel],
-        "time": times,
-    }
-    for t in VEHICLE_TYPES:
-        is_t = np.array([TYPE_OF_VCLASS[w.vclass[r]] == t for r in rows], dtype=np.float64)
-        values[f"type_{t}"] = np.broadcast_to(is_t[:, None], (n, len(hist)))
-    for role in ROLES:
-        is_r = np.array([w.role[r] == role for r in rows], dtype=np.float64)
-        values[f"role_{role}"] = np.broadcast_to(is_r[:, None], (n, len(hist)))
+    history = {name: getattr(w, name)[sel] for name in _STATE_COLUMNS}
+    type_of = np.array([VEHICLE_TYPES.index(TYPE_OF_VCLASS[w.vclass[r]]) for r in rows])
+    role_of = np.array([ROLES.index(w.role[r]) for r in rows])
+    feats, risk_feats = _history_features(
+        history, valid_h, type_of, role_of, masses[rows], origin, task
+    )
     agents = np.zeros((n_max, len(hist), len(AGENT_LAYOUT)), np.float32)
-    agents[:n] = AGENT_LAYOUT.stack(values) * valid_h[..., None]
+    agents[:n] = feats
     agents_valid = np.zeros((n_max, len(hist)), np.bool_)
     agents_valid[:n] = valid_h
-
-    # Risk input R: the target against the kept agents over the history.
-    target_h = _states(w, rows[:1], hist, masses)
-    feats = risk.risk_features(
-        _reshape(target_h, (len(hist),)), _states(w, rows[1:], hist, masses), valid=valid_h[1:]
-    )
-    channels = np.concatenate([feats.target[None], feats.agents], axis=0)
-    risk_values = {name: channels[..., RISK_CHANNELS.index(name)] for name in RISK_CHANNELS.fields}
-    risk_values["time"] = times
     risk_in = np.zeros((n_max, len(hist), len(RISK_LAYOUT)), np.float32)
-    risk_in[:n] = RISK_LAYOUT.stack(risk_values) * valid_h[..., None]
+    risk_in[:n] = risk_feats
 
     future = np.zeros((n_max, len(fut), len(FUTURE_LAYOUT)), np.float32)
     future_valid = np.zeros((n_max, len(fut)), np.bool_)
@@ -971,11 +1031,12 @@ def samples_from_history(
     """Samples of the present for prediction in the loop: every target predicted from now.
 
     The conversion `samples_from_tables` makes of an event's window at its onset, for the
-    current moment instead: each target's window holds the vehicles within `radius` of it at
-    some history step (the target first, the others in id order, as the tables give them),
-    their states at the history frames, and no future (every future step invalid, so the
-    future, future risk and `others_*` arrays are empty). Shapes: V vehicles, Th =
-    `task.history_steps`, E targets.
+    current moment instead, and for all targets at once: each target's agents are the
+    vehicles within `radius` of it at some history step, ordered and cut as
+    `_event_sample` does (nearest at their last observed step first, ties in id order),
+    their features and risk input from the same `_history_features`; no future (every
+    future step invalid, so the future, future risk and `others_*` arrays are empty).
+    Shapes: V vehicles, Th = `task.history_steps`, E targets.
 
     Args:
         vehicle_id: SUMO ids `(V,)`.
@@ -997,35 +1058,80 @@ def samples_from_history(
     Raises:
         ValueError: shapes disagree, a target is not valid now, or a vehicle class is unknown.
     """
-    th = task.history_steps
+    th, n_max = task.history_steps, task.max_agents
     v = len(vehicle_id)
     if valid.shape != (v, th) or any(states[c].shape != (v, th) for c in _STATE_COLUMNS):
         raise ValueError(f"samples_from_history: states and valid must be ({v}, {th}) arrays")
-    ids = np.asarray(vehicle_id, dtype=object)
-    frames = task.history_frames
-    parts: list[dict[str, AnyArray]] = []
-    for e, (t, h) in enumerate(zip(targets, hazards, strict=True)):
+    e_n = len(targets)
+    if e_n == 0:
+        return empty_samples(task)
+    tgt = np.asarray(targets, np.int64)
+    for t in tgt.tolist():
         if not valid[t, -1]:
             raise ValueError(f"target {vehicle_id[t]!r} is not on the road now")
-        both = valid & valid[t]
-        gap = np.hypot(states["x"] - states["x"][t], states["y"] - states["y"][t])
-        near = np.flatnonzero((both & (gap <= radius)).any(axis=1))
-        near = near[near != t]
-        near = near[np.argsort(ids[near], kind="stable")]
-        rows = np.concatenate([[t], near]).astype(np.int64)
-        dense: dict[str, FloatArray] = {}
-        for name in _STATE_COLUMNS:
-            a = np.zeros((len(rows), task.n_frames))
-            a[:, frames] = states[name][rows]
-            dense[name] = a
-        ok = np.zeros((len(rows), task.n_frames), np.bool_)
-        ok[:, frames] = valid[rows]
-        for name in ("length", "width"):
-            dense[name] = np.where(ok, dense[name], np.max(dense[name], axis=1, keepdims=True))
-        role = ["target"] + ["hazard" if r == h else "background" for r in rows[1:].tolist()]
-        w = _Window(**dense, valid=ok, role=role, vclass=[vclass[r] for r in rows.tolist()])
-        parts.append(_event_sample(e, None, None, w, lanes, task))
-    if not parts:
-        return empty_samples(task)
-    names = [f.name for f in fields(Samples)]
-    return Samples(**{n: np.stack([p[n] for p in parts]) for n in names})
+    x, y = states["x"], states["y"]
+    gap = np.hypot(x[None] - x[tgt, None], y[None] - y[tgt, None])  # (E, V, Th)
+    near: BoolArray = np.any(valid[None] & valid[tgt, None] & (gap <= radius), axis=2)  # (E, V)
+    near[np.arange(e_n), tgt] = False
+    for c in {vclass[i] for i in np.flatnonzero(near.any(axis=0)).tolist() + tgt.tolist()}:
+        if c not in TYPE_OF_VCLASS:
+            raise ValueError(f"vehicle class {c!r} has no type category")
+
+    # The agents as `_event_sample` orders them: the target, then the nearest (at their last
+    # observed history step) first, ties in id order; row v pads (never valid).
+    last = th - 1 - np.argmax(valid[:, ::-1], axis=1)  # (V,)
+    at_last = np.arange(v), last
+    dist = np.hypot(x[at_last][None] - x[tgt, -1, None], y[at_last][None] - y[tgt, -1, None])
+    by_id = np.argsort(np.asarray(vehicle_id, dtype=object), kind="stable")
+    key = np.where(near, dist, np.inf)[:, by_id]
+    order = np.argsort(key, axis=1, kind="stable")[:, : n_max - 1]
+    found = np.isfinite(np.take_along_axis(key, order, axis=1))
+    others = np.full((e_n, n_max - 1), v, np.int64)
+    others[:, : order.shape[1]] = np.where(found, by_id[order], v)
+    rows = np.concatenate([tgt[:, None], others], axis=1)  # (E, N)
+
+    padded: dict[str, FloatArray] = {}
+    for name in _STATE_COLUMNS:
+        a = states[name]
+        if name in ("length", "width"):
+            # An absent step still needs a footprint for the risk code (it is masked out).
+            a = np.where(valid, a, a.max(axis=1, keepdims=True))
+        pad = 1.0 if name in ("length", "width") else 0.0
+        padded[name] = np.concatenate([a, np.full((1, th), pad)])[rows]  # (E, N, Th)
+    valid_h = np.concatenate([valid, np.zeros((1, th), np.bool_)])[rows]
+    mass = np.array([risk.mass_of_vclass(c) for c in vclass] + [1.0])
+    type_of = np.array([VEHICLE_TYPES.index(TYPE_OF_VCLASS[c]) if c in TYPE_OF_VCLASS else 0
+                        for c in vclass] + [0])  # fmt: skip
+    role_of = np.full(rows.shape, ROLES.index("background"))
+    hazard_row = np.asarray(hazards, np.int64)
+    role_of[(rows == hazard_row[:, None]) & (hazard_row[:, None] >= 0)] = ROLES.index("hazard")
+    role_of[:, 0] = ROLES.index("target")
+    origin = np.stack([x[tgt, -1], y[tgt, -1], states["heading"][tgt, -1]], axis=-1)
+    agents, risk_in = _history_features(
+        padded, valid_h, type_of[rows], role_of, mass[rows], origin, task
+    )
+    maps = [map_polylines(lanes, origin[e], task) for e in range(e_n)]
+    empty = empty_samples(task)
+
+    def zeros(a: AnyArray) -> AnyArray:
+        return np.zeros((e_n, *a.shape[1:]), a.dtype)
+
+    return Samples(
+        agents=agents,
+        agents_valid=valid_h,
+        risk=risk_in,
+        map=np.stack([m[0] for m in maps]),
+        map_valid=np.stack([m[1] for m in maps]),
+        future=zeros(empty.future),
+        future_valid=zeros(empty.future_valid),
+        future_risk=zeros(empty.future_risk),
+        event_id=np.arange(e_n, dtype=np.int64),
+        group=np.full(e_n, collision_group(None), np.int64),
+        origin=origin,
+        target_size=np.stack([states["length"][tgt, -1], states["width"][tgt, -1]], axis=-1),
+        target_mass=mass[tgt],
+        others_future=zeros(empty.others_future),
+        others_valid=zeros(empty.others_valid),
+        collision_time=np.full(e_n, np.nan),
+        collision_rel_speed=np.full(e_n, np.nan),
+    )

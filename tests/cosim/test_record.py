@@ -164,6 +164,28 @@ def test_live_samples_match_the_tables_at_the_onset(hazard_run: Path) -> None:
     assert not live.future_valid.any()
 
 
+def test_live_samples_of_many_targets_are_those_of_each_alone(hazard_run: Path) -> None:
+    task = TaskConfig()
+    events = pq.read_table(hazard_run / "events.parquet")
+    tracks_t = pq.read_table(hazard_run / "tracks.parquet", columns=list(TRACK_COLUMNS))
+    lanes = resample_lanes(pq.read_table(hazard_run / "lanes.parquet"), task.polyline_spacing)
+    mine = tracks_t.filter(tracks_t["event_id"].to_numpy() == events["event_id"][0].as_py())
+    tracks = {c: mine[c].to_numpy(zero_copy_only=False) for c in TRACK_COLUMNS}
+    buffer = HistoryBuffer(span=39)
+    for frame in _frames_of_event(tracks, range(task.onset_frame + 1)):
+        buffer.push(frame)
+    ids, states, valid, vclass = buffer.history(task.stride, task.history_steps)
+    targets = np.flatnonzero(valid[:, -1])[:8].tolist()
+    assert len(targets) >= 3
+    hazards = [targets[1], -1, *targets[: len(targets) - 2]]  # some targets are hazards too
+    together = samples_from_history(ids, states, valid, vclass, targets, hazards, lanes, task)
+    for e, (t, h) in enumerate(zip(targets, hazards, strict=True)):
+        alone = samples_from_history(ids, states, valid, vclass, [t], [h], lanes, task)
+        for name, array in alone.arrays().items():
+            if name != "event_id":
+                np.testing.assert_array_equal(getattr(together, name)[e], array[0], err_msg=name)
+
+
 def test_unwritable_recording_path_fails_before_simulating(tmp_path: Path) -> None:
     blocker = tmp_path / "a-file"
     blocker.write_text("")
