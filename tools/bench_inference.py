@@ -39,6 +39,9 @@ import pyarrow.parquet as pq  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
+from cosim.live import STATE_FIELDS as TRACK_STATES  # noqa: E402
+from cosim.live import PredictionLoop, choose_predictor  # noqa: E402
+from cosim.simulation import Frame  # noqa: E402
 from predictor.build import build_model  # noqa: E402
 from predictor.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint  # noqa: E402
 from predictor.config import TaskConfig, model_config  # noqa: E402
@@ -82,6 +85,39 @@ def untrained(name: str = "risk_aware") -> tuple[str, str, nn.Module, TaskConfig
     config = model_config(name, "small")
     points = np.random.default_rng(0).normal(0.0, 20.0, (config.n_end, 2))
     return f"untrained {name} (small)", name, build_model(name, config, points), config.task
+
+
+def loop_latency(run: Path, checkpoint: Path) -> list[tuple[int, float, float]]:
+    """(targets, median, p95) of one in-loop prediction step for 1 and 8 targets (ms).
+
+    The histories are those of the event with the most vehicles on the road at its onset,
+    fed frame by frame as `cosim run` feeds them.
+    """
+    task = TaskConfig()
+    tracks = pq.read_table(run / "tracks.parquet", columns=[*TRACK_STATES, "event_id", "frame",
+                           "vehicle_id", "vclass"])  # fmt: skip
+    at_onset = tracks.filter(pc.equal(tracks["frame"], task.onset_frame))
+    counts = pc.value_counts(at_onset["event_id"]).to_pylist()
+    event = max(counts, key=lambda c: c["counts"])["values"]
+    mine = tracks.filter(pc.equal(tracks["event_id"], event))
+    cols = {c: mine[c].to_numpy(zero_copy_only=False) for c in mine.column_names}
+    lanes = pq.read_table(run / "lanes.parquet")
+    loop = PredictionLoop(choose_predictor(str(checkpoint)), lanes)
+    for f in range(task.onset_frame + 1):
+        sel = cols["frame"] == f
+        ids = [str(v) for v in cols["vehicle_id"][sel]]
+        states = {k: cols[k][sel].astype(np.float64) for k in TRACK_STATES}
+        loop.push(Frame(step=f, time=f * 0.05, vehicle_id=ids, lane_id=[""] * len(ids),
+                        vclass=[str(c) for c in cols["vclass"][sel]], **states))  # fmt: skip
+    now = [str(v) for v in cols["vehicle_id"][cols["frame"] == task.onset_frame]]
+    out = []
+    for b in BATCHES:
+        targets = now[:b]
+        median, p95 = timed(
+            lambda t=targets: loop.predict(task.onset_frame, t, [None] * len(t)), 100
+        )
+        out.append((len(targets), median, p95))
+    return out
 
 
 def main() -> None:
@@ -131,6 +167,7 @@ def main() -> None:
                 lambda ev=ev, tr=tr: samples_from_tables(ev, tr, lanes, task), args.repeat // 10
             )
             build.append((b, median, p95))
+        in_loop = [(path.name, *row) for path in checkpoints for row in loop_latency(run, path)]
 
     lines = [
         "| checkpoint | model | parameters | targets | predict median (ms) | p95 (ms) |",
@@ -147,6 +184,16 @@ def main() -> None:
         "|---:|---:|---:|",
     ]
     lines += [f"| {b} | {median:.1f} | {p95:.1f} |" for b, median, p95 in build]
+    lines += [
+        "",
+        "One prediction step in the loop (`cosim.live.PredictionLoop.predict`: the history"
+        " buffers' arrays, `samples_from_history`, `predict`, the world frame), the targets in"
+        " one neighbourhood (an event window at its onset):",
+        "",
+        "| checkpoint | targets | step median (ms) | p95 (ms) |",
+        "|---|---:|---:|---:|",
+    ]
+    lines += [f"| {name} | {b} | {median:.1f} | {p95:.1f} |" for name, b, median, p95 in in_loop]
     small = [r for r in rows if r[1] == "risk_aware" and r[3] == 8]
     verdict = (
         f"8 targets, risk_aware: {small[0][4]:.1f} ms median against the {TARGET_MS:.0f} ms "
