@@ -140,7 +140,7 @@ def test_a_file_size_limit_mid_run_is_a_clear_error(tmp_path: Path) -> None:
     out = tmp_path / "o"
     proc = subprocess.run(
         [sys.executable, "-m", "cosim", "run", "--net", "highway_merge", "--hazards", "3",
-         "--seed", "2", "--out", str(out)],
+         "--seed", "2", "--predictor", "none", "--out", str(out)],
         cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
         preexec_fn=lambda: _fsize_limit(50_000),
     )  # fmt: skip

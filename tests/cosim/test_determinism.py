@@ -9,7 +9,9 @@ import pytest
 
 from tests.conftest import run_cli
 
-RUN = ["run", "--net", "highway_merge", "--hazards", "3", "--seed", "2"]
+# No predictor: it only watches (it never acts on the simulation), and predicting every step
+# would be most of the time of the three runs.
+RUN = ["run", "--net", "highway_merge", "--hazards", "3", "--seed", "2", "--predictor", "none"]
 
 
 @pytest.mark.slow
