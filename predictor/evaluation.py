@@ -287,7 +287,7 @@ class Evaluation:
             "version": METRICS_VERSION,
             "command": command,
             "data": {
-                "dir": str(self.data_dir),
+                "dir": str(Path(self.data_dir).resolve()),
                 "split": self.split,
                 "samples": len(self.samples),
                 "groups": {g: int(c) for g, c in zip(COLLISION_GROUPS, counts, strict=True)},
@@ -535,8 +535,13 @@ def merge_metrics(docs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         raise ValueError("merge_metrics: nothing to merge")
     first = docs[0]
     models: dict[str, Any] = {}
+
+    def samples_of(doc: Mapping[str, Any]) -> dict[str, Any]:
+        # The folder as a path, not as typed: `runs/x` and `/work/runs/x` are one dataset.
+        return {**doc["data"], "dir": str(Path(doc["data"]["dir"]).resolve())}
+
     for doc in docs:
-        if doc["data"] != first["data"]:
+        if samples_of(doc) != samples_of(first):
             raise ValueError(
                 f"metrics of {doc['data']['dir']} ({doc['data']['split']}) and of "
                 f"{first['data']['dir']} ({first['data']['split']}) are not the same samples"

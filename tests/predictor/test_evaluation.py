@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -140,6 +141,11 @@ def test_merge_metrics(written: tuple[Path, dict[str, Any]]) -> None:
     other = {**ours, "data": {**doc["data"], "split": "test"}}
     with pytest.raises(ValueError, match="not the same samples"):
         merge_metrics([cv, other])
+    # The same folder typed relative to the working directory is the same data.
+    absolute = Path(doc["data"]["dir"]).resolve()
+    assert absolute.is_absolute()
+    relative = {**ours, "data": {**doc["data"], "dir": os.path.relpath(absolute)}}
+    assert list(merge_metrics([cv, relative])["models"]) == ["cv", "ours"]
 
 
 def test_model_lists_that_do_not_resolve(checkpoint: Path, tmp_path: Path) -> None:
