@@ -1,15 +1,17 @@
 """Bad input on purpose: networks SUMO cannot use, a disk that fills up, files that fail to write,
-and no code path that unpickles. Each: a one-line error naming the file, a non-zero exit, and
-nothing else touched."""
+recordings cut short or foreign, and no code path that unpickles. Each: a one-line error naming
+the file, a non-zero exit, and nothing else touched."""
 
 from __future__ import annotations
 
 import ast
+import hashlib
 import json
 import os
 import resource
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pyarrow as pa
@@ -180,3 +182,79 @@ def test_a_disk_that_fills_during_a_dataset_keeps_the_shards_before(small_disk: 
     assert not list(out.glob(".*.tmp"))  # the failed shard's files are gone: space freed
     assert json.loads((out / "shard_0000" / "run.json").read_text())["summary"]["events"] == 2
     assert os.statvfs(small_disk).f_bfree > 0
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real `cosim record` of 1 event on ring_merge, constant-velocity predictions."""
+    rrd = tmp_path_factory.mktemp("recording") / "events.rrd"
+    proc = run_cli("record", "--net", "ring_merge", "--hazards", "1", "--predictor", "cv",
+                   "--out", str(rrd))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert not list(rrd.parent.glob(".*")), "a temporary left beside the recording"
+    return rrd
+
+
+def test_a_complete_recording_passes_the_check(recording: Path) -> None:
+    proc = run_cli("view", "--check", str(recording))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"{recording}: a complete Rerun recording (cosim/ring_merge")
+    assert "a layout embedded" in proc.stdout
+
+
+PNG = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(200)
+
+
+@pytest.mark.parametrize(
+    ("cut", "problem"),
+    [
+        ("empty", "empty file (0 bytes), not a Rerun recording"),
+        ("2", "truncated: 2 bytes, less than a recording's header"),  # inside RRF2
+        ("10", "truncated: 10 bytes, less than a recording's header"),  # inside the header
+        ("30", "truncated: it ends at byte 30, inside a message"),  # the first message
+        ("half", "inside a message"),  # in the middle of a chunk
+        ("-1", "truncated: it ends without the footer"),  # the last byte of the footer
+        (
+            "flip",
+            "damaged or unreadable (Rerun: CRC check failed",
+        ),  # a byte of the manifest flipped
+        ("png", "not a Rerun recording: it starts with b'\\x89PNG'"),
+    ],
+)
+def test_a_cut_short_or_foreign_recording_is_refused_before_the_viewer(
+    recording: Path, tmp_path: Path, cut: str, problem: str
+) -> None:
+    data = recording.read_bytes()
+    bad = tmp_path / "bad.rrd"
+    if cut == "png":
+        bad.write_bytes(PNG)
+    elif cut == "empty":
+        bad.write_bytes(b"")
+    elif cut == "half":
+        bad.write_bytes(data[: len(data) // 2])
+    elif cut == "flip":
+        flipped = bytearray(data)
+        flipped[-60] ^= 0xFF
+        bad.write_bytes(bytes(flipped))
+    else:
+        bad.write_bytes(data[: int(cut)])
+    before = hashlib.sha256(bad.read_bytes()).hexdigest()
+    t0 = time.perf_counter()
+    proc = run_cli("view", str(bad), timeout=60)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    line = error_line(proc.stderr)
+    # Nothing else on stderr: a viewer started would have logged its start-up.
+    assert proc.stderr.strip().splitlines() == [line]
+    assert line.startswith(f"error: {bad}: ") and problem in line, line
+    if cut not in ("empty", "png", "flip"):
+        assert "not finished (its writer killed) or an incomplete copy" in line
+    assert time.perf_counter() - t0 < 30
+    assert hashlib.sha256(bad.read_bytes()).hexdigest() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.rrd"]  # nothing written beside it
+
+
+def test_a_missing_recording_or_a_folder_is_a_usage_error(tmp_path: Path) -> None:
+    for path, problem in ((tmp_path / "none.rrd", "no such recording"), (tmp_path, "a folder")):
+        proc = run_cli("view", str(path))
+        assert proc.returncode == 2
+        assert problem in error_line(proc.stderr)
