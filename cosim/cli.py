@@ -288,31 +288,44 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
             fail(str(err))
         console.print(f"Generated background traffic: {spec.route_files[0]}", highlight=False)
     recording = None
-    if rrd is not None:
-        from cosim.lanes import lanes_table
-        from cosim.rerun_log import RerunRecording
-
-        recording = RerunRecording(
-            rrd, f"{spec.name}-seed{opts.seed}", lanes_table(spec.net_file, spec.name)
-        )
     try:
+        if rrd is not None:
+            from cosim.lanes import lanes_table
+            from cosim.rerun_log import RerunRecording
+
+            recording = RerunRecording(
+                rrd, f"{spec.name}-seed{opts.seed}", lanes_table(spec.net_file, spec.name)
+            )
         if opts.hazards is not None:
             assert choice is not None
-            _run_hazards(spec, out_dir, opts, choice, recording)
+            interrupted, shortfall = _run_hazards(spec, out_dir, opts, choice, recording)
         else:
-            _run_free(spec, out_dir, opts, recording)
+            interrupted, shortfall = _run_free(spec, out_dir, opts, recording), None
     except SimulationError as err:
+        if recording is not None:
+            recording.discard()
         _discard_outputs(out_dir, created)
         fail(str(err))
     except OSError as err:  # a full disk: the files finished before it are kept
+        if recording is not None:
+            recording.discard()
         fail(f"{out_dir}: could not write the run ({err})")
-    if rrd is not None:
+    if recording is not None:
+        try:
+            recording.publish()
+        except OSError as err:
+            fail(str(err))
         console.print(f"Recording -> {rrd} (replay: cosim view {rrd})", highlight=False)
+    if interrupted:
+        raise typer.Exit(130)
+    if shortfall is not None:
+        fail(shortfall)
 
 
 def _run_free(
     spec: netlib.NetSpec, out_dir: Path, opts: RunOptions, recording: RerunRecording | None
-) -> None:
+) -> bool:
+    """A free-flow run; True if it was interrupted (what it recorded is saved)."""
     duration = 600.0 if opts.duration is None else opts.duration
     config = RunConfig(
         duration=duration,
@@ -354,8 +367,7 @@ def _run_free(
         f"{summary.real_time_factor:.1f}x real time -> {out_dir}",
         highlight=False,
     )
-    if summary.interrupted:
-        raise typer.Exit(130)
+    return summary.interrupted
 
 
 def _run_hazards(
@@ -364,7 +376,11 @@ def _run_hazards(
     opts: RunOptions,
     choice: PredictorChoice,
     recording: RerunRecording | None,
-) -> None:
+) -> tuple[bool, str | None]:
+    """A hazard run: (interrupted, why it recorded fewer events than asked or None).
+
+    Interrupted, it has saved the events it finished.
+    """
     from dataclasses import replace
 
     from cosim.hazards import HazardParams
@@ -420,10 +436,12 @@ def _run_hazards(
     )
     if prediction is not None:
         console.print(prediction.metrics.summary(), highlight=False)
-    if summary.interrupted:
-        raise typer.Exit(130)
-    if summary.events < opts.hazards:
-        fail(f"stopped after {summary.events} of {opts.hazards} events: {summary.stopped_reason}")
+    if summary.interrupted or summary.events >= opts.hazards:
+        return summary.interrupted, None
+    return (
+        False,
+        f"stopped after {summary.events} of {opts.hazards} events: {summary.stopped_reason}",
+    )
 
 
 @app.command("dataset")

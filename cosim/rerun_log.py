@@ -17,12 +17,16 @@ Entity paths mirror the scene (SUMO ids escaped, `rr.escape_entity_path_part`):
 | `states/{id}` | each target's state: hazard, onset, collision, clear |
 
 Timelines `step` (20 Hz steps) and `sim_time`. 2D views are y-down, so y is negated here.
+The file is written atomically: to a hidden temporary beside it, renamed into place by
+`publish` once it reads back complete (`cosim.rrd.check_recording`), so a killed or failed run
+never leaves a truncated recording under the name asked for, nor replaces an earlier one.
 Temporal data is buffered per entity and sent as columns (`send_columns`) every
 `flush_every` steps: one call per entity instead of one per entity and step.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +39,7 @@ import rerun.blueprint as rrb
 
 import risk
 from cosim.live import STEP, HistoryBuffer, StepPredictions
+from cosim.rrd import RecordingError, check_recording
 from cosim.scenario import frame_states
 from cosim.simulation import Frame
 
@@ -106,6 +111,9 @@ class _Rows:
 class RerunRecording:
     """Write a run as a Rerun recording (`.rrd`) with its default blueprint embedded.
 
+    The file is `.NAME.PID.tmp` beside `path` until `publish` renames it (see the module
+    docstring); `discard` removes it instead.
+
     Args:
         path: the `.rrd` file.
         name: recording name (application id `cosim`).
@@ -115,8 +123,10 @@ class RerunRecording:
 
     def __init__(self, path: Path, name: str, lanes: pa.Table, flush_every: int = 200) -> None:
         self.path = path
+        self._tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         self.rec = rr.RecordingStream("cosim", recording_id=name)
-        self.rec.save(path, default_blueprint=blueprint())
+        self.rec.save(self._tmp, default_blueprint=blueprint())
+        self._open = True
         self.flush_every = flush_every
         self.trails = HistoryBuffer(TRAIL_FRAMES)
         self._rows: dict[str, _Rows] = {}
@@ -353,7 +363,34 @@ class RerunRecording:
         )
 
     def close(self) -> None:
-        """Send what is buffered and finish the file (its footer written)."""
-        self.flush()
-        self.rec.flush()
-        self.rec.disconnect()
+        """Send what is buffered and finish the file (its footer written); idempotent.
+
+        The file stays the hidden temporary until `publish`.
+        """
+        if self._open:
+            self._open = False
+            self.flush()
+            self.rec.flush()
+            self.rec.disconnect()
+
+    def publish(self) -> None:
+        """Finish the file if need be and rename it to `path`, once it reads back complete.
+
+        Raises:
+            OSError: it does not read back complete (a full disk: Rerun's writer reports
+                write errors only in its log); it is removed, and `path` left as it was.
+        """
+        self.close()
+        try:
+            check_recording(self._tmp)
+        except (RecordingError, OSError) as err:
+            self._tmp.unlink(missing_ok=True)
+            raise OSError(f"{self.path}: the recording did not read back ({err})") from None
+        os.replace(self._tmp, self.path)
+
+    def discard(self) -> None:
+        """Stop writing and remove the unpublished file (a run that failed or was cut off)."""
+        if self._open:
+            self._open = False
+            self.rec.disconnect()
+        self._tmp.unlink(missing_ok=True)

@@ -1,6 +1,7 @@
 """Reading a Rerun recording (`.rrd`) back: is a file a complete recording the viewer can open?
 
-`cosim view` checks its file with `check_recording` before it starts the viewer.
+`cosim view` checks its file with `check_recording` before it starts the viewer, and `cosim
+record` checks its own recording before it publishes it (`RerunRecording.publish`).
 
 A complete recording (rerun-sdk 0.41) is a stream of messages after an `RRF2` header, ended
 by a footer that holds the manifest of its chunks. What a cut leaves (checked on real

@@ -9,6 +9,7 @@ import hashlib
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
 import time
@@ -83,6 +84,15 @@ def test_the_pickle_check_finds_what_it_looks_for() -> None:
     ]  # fmt: skip
 
 
+UNKNOWN_NODE_NET = (
+    '<net version="1.20"><location netOffset="0,0" convBoundary="0,0,10,0" '
+    'origBoundary="0,0,10,0" projParameter="!"/><edge id="e" from="a" to="b">'
+    '<lane id="e_0" index="0" speed="10" length="10" shape="0,0 10,0"/></edge>'
+    '<junction id="a" type="dead_end" x="0" y="0" incLanes="" intLanes="" shape="0,0"/></net>'
+)
+"""A network sumolib reads and SUMO refuses: an edge to a junction that does not exist."""
+
+
 @pytest.mark.parametrize(
     ("content", "problem"),
     [
@@ -90,11 +100,7 @@ def test_the_pickle_check_finds_what_it_looks_for() -> None:
         ('<net><edge id="e"><lane id="e_0" length="10" shape="0,0 10,0"/></edge></net>',
          "SUMO's reader cannot load this network"),
         # sumolib reads it; SUMO refuses it (an edge to a junction that does not exist).
-        ('<net version="1.20"><location netOffset="0,0" convBoundary="0,0,10,0" '
-         'origBoundary="0,0,10,0" projParameter="!"/><edge id="e" from="a" to="b">'
-         '<lane id="e_0" index="0" speed="10" length="10" shape="0,0 10,0"/></edge>'
-         '<junction id="a" type="dead_end" x="0" y="0" incLanes="" intLanes="" shape="0,0"/>'
-         "</net>", "Unknown to-node 'b'"),
+        (UNKNOWN_NODE_NET, "Unknown to-node 'b'"),
     ],
 )  # fmt: skip
 @pytest.mark.parametrize("hazards", [[], ["--hazards", "2"]])
@@ -112,6 +118,19 @@ def test_a_network_sumo_cannot_use_is_a_one_line_error(
     line = error_line(proc.stderr)
     assert problem in line and str(net) in line
     assert not out.exists()  # nothing written
+
+
+def test_a_record_sumo_cannot_start_leaves_no_recording(tmp_path: Path) -> None:
+    net = tmp_path / "odd.net.xml"
+    net.write_text(UNKNOWN_NODE_NET)
+    routes = tmp_path / "r.rou.xml"
+    routes.write_text('<routes><vehicle id="a" depart="0"><route edges="e"/></vehicle></routes>')
+    rrd = tmp_path / "events.rrd"
+    proc = run_cli("record", "--net", str(net), "--routes", str(routes), "--duration", "5",
+                   "--out", str(rrd))  # fmt: skip
+    assert proc.returncode == 1
+    assert "Unknown to-node 'b'" in error_line(proc.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.net.xml", "r.rou.xml"]
 
 
 def test_a_failed_write_publishes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -258,3 +277,29 @@ def test_a_missing_recording_or_a_folder_is_a_usage_error(tmp_path: Path) -> Non
         proc = run_cli("view", str(path))
         assert proc.returncode == 2
         assert problem in error_line(proc.stderr)
+
+
+def test_a_killed_record_leaves_the_earlier_recording_whole(
+    recording: Path, tmp_path: Path
+) -> None:
+    # `cosim record --overwrite` SIGKILLed mid-run: the recording it was replacing is intact,
+    # and what it had written is a hidden temporary, never a truncated file under the name.
+    rrd = tmp_path / "events.rrd"
+    rrd.write_bytes(recording.read_bytes())
+    before = hashlib.sha256(rrd.read_bytes()).hexdigest()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "record", "--net", "ring_merge", "--hazards", "50",
+         "--predictor", "cv", "--out", str(rrd), "--overwrite"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.time() + 120
+    while not any(p.stat().st_size > 100_000 for p in tmp_path.glob(".events.rrd.*.tmp")):
+        assert time.time() < deadline and proc.poll() is None, "the recording never grew"
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert hashlib.sha256(rrd.read_bytes()).hexdigest() == before
+    assert run_cli("view", "--check", str(rrd)).returncode == 0
+    (left,) = tmp_path.glob(".events.rrd.*.tmp")
+    proc = run_cli("view", str(left))
+    assert proc.returncode == 1 and "truncated" in error_line(proc.stderr)
