@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, NoReturn
+from types import FrameType
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from typer.core import TyperGroup
 
 from cosim import nets as netlib
 from cosim.run import OUTPUT_FILES, OutputError, RunConfig, prepare_output, run
@@ -23,12 +26,6 @@ if TYPE_CHECKING:
     from cosim.rerun_log import RerunRecording
     from cosim.simulation import Frame
 
-app = typer.Typer(
-    help="Safety-critical trajectory data from SUMO, and a risk-aware predictor in the loop.",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-)
 err_console = Console(stderr=True)
 console = Console()
 
@@ -37,6 +34,80 @@ def fail(message: str, code: int = 1) -> NoReturn:
     """Print a one-line error to stderr and exit with `code` (2 = usage error)."""
     err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
+
+
+class StopSignals:
+    """SIGINT and SIGTERM stop every command the same way: as Ctrl-C always has.
+
+    The first of them raises `KeyboardInterrupt` in the main thread, which each command turns
+    into a clean stop (a run saves what it recorded, a dataset stops its shard runs and keeps
+    its complete shards, a training keeps its last complete epoch); the exit status is then
+    128 + the signal's number, 130 for SIGINT and 143 for SIGTERM, as a shell reports a process
+    killed by it. Later signals are ignored, so that a second Ctrl-C, or the SIGTERM `timeout`
+    or a scheduler sends to a whole process group on top of the one a parent forwards, cannot
+    interrupt the saving; SIGKILL still stops everything at once. A signal its parent made the
+    process ignore (a job started in the background of a non-interactive shell ignores SIGINT)
+    stays ignored.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+
+    def install(self) -> None:
+        """Handle the signals in this process (the main thread), unless they are ignored."""
+        for signum in self.SIGNALS:
+            if signal.getsignal(signum) is not signal.SIG_IGN:
+                signal.signal(signum, self._handle)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.received is not None:
+            return  # already stopping: let the files be saved
+        self.received = signum
+        raise KeyboardInterrupt
+
+    @property
+    def name(self) -> str:
+        """The signal that stopped the command (SIGINT when none was seen: a plain Ctrl-C)."""
+        return signal.Signals(self.received or signal.SIGINT).name
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal's number."""
+        return 128 + (self.received or signal.SIGINT)
+
+
+STOP = StopSignals()
+
+
+def stopped(what: str) -> NoReturn:
+    """Say on stderr that a signal stopped the command and what it kept; exit 128 + signal."""
+    err_console.print(
+        f"[bold yellow]stopped by {STOP.name}:[/] {what}", highlight=False, soft_wrap=True
+    )
+    raise typer.Exit(STOP.exit_code)
+
+
+class _Commands(TyperGroup):
+    """The `cosim` group: installs the stop signals and reports a stop no command handled."""
+
+    def invoke(self, ctx: Any) -> Any:
+        """Run the command; a stop it did not turn into an exit of its own exits 128 + signal."""
+        STOP.install()
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            stopped("before it finished; files it had finished are kept")
+
+
+app = typer.Typer(
+    cls=_Commands,
+    help="Safety-critical trajectory data from SUMO, and a risk-aware predictor in the loop.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
 
 
 @app.command("nets")
@@ -310,6 +381,12 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
         if recording is not None:
             recording.discard()
         fail(f"{out_dir}: could not write the run ({err})")
+    except KeyboardInterrupt:
+        # Stopped outside the simulation loop (which saves what it recorded): before it
+        # began, or while saving at its end. A recording not yet published is not kept.
+        if recording is not None:
+            recording.discard()
+        raise
     if recording is not None:
         try:
             recording.publish()
@@ -317,7 +394,8 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
             fail(str(err))
         console.print(f"Recording -> {rrd} (replay: cosim view {rrd})", highlight=False)
     if interrupted:
-        raise typer.Exit(130)
+        saved = f"{out_dir} and {rrd}" if rrd is not None else str(out_dir)
+        stopped(f"what was simulated until then is saved in {saved}")
     if shortfall is not None:
         fail(shortfall)
 
@@ -325,7 +403,7 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
 def _run_free(
     spec: netlib.NetSpec, out_dir: Path, opts: RunOptions, recording: RerunRecording | None
 ) -> bool:
-    """A free-flow run; True if it was interrupted (what it recorded is saved)."""
+    """A free-flow run; True if it was stopped by a signal (what it recorded is saved)."""
     duration = 600.0 if opts.duration is None else opts.duration
     config = RunConfig(
         duration=duration,
@@ -377,9 +455,9 @@ def _run_hazards(
     choice: PredictorChoice,
     recording: RerunRecording | None,
 ) -> tuple[bool, str | None]:
-    """A hazard run: (interrupted, why it recorded fewer events than asked or None).
+    """A hazard run: (stopped by a signal, why it recorded fewer events than asked or None).
 
-    Interrupted, it has saved the events it finished.
+    Stopped, it has saved the events it finished.
     """
     from dataclasses import replace
 
@@ -513,6 +591,13 @@ def dataset_command(
             fail(str(err))
         except OSError as err:  # a full disk while writing checksums or the manifest
             fail(f"{out}: could not write the dataset ({err})")
+        except KeyboardInterrupt:
+            bar.stop()
+            kept = sum(1 for p in out.glob("shard_*") if p.is_dir())  # complete: renamed so
+            stopped(
+                f"{kept} complete shards kept in {out}, no manifest; "
+                "the same command finishes the dataset"
+            )
     split, shards = manifest["split"], manifest["shards"]
     assert isinstance(split, dict) and isinstance(shards, list)
     console.print(
@@ -580,7 +665,7 @@ def train_command(
 
     from predictor.config import ModelConfig, model_config
     from predictor.train import Progress as TrainProgress
-    from predictor.train import train
+    from predictor.train import finish_epoch_files, train
 
     torch.set_num_threads(threads)
     try:
@@ -632,6 +717,15 @@ def train_command(
             fail(str(err))
         except OSError as err:  # a full disk: the last complete epoch stays (see train.py)
             fail(f"{out}: could not write the checkpoints ({err})")
+        except KeyboardInterrupt:
+            if not reporting:  # another rank: rank 0 writes the checkpoints and tidies up
+                raise typer.Exit(STOP.exit_code) from None
+            bar.stop()
+            if out.is_dir():
+                finish_epoch_files(out)  # the signal may have come while an epoch was saved
+            if not (out / "last.json").is_file():
+                stopped(f"before the first epoch was complete: no checkpoint in {out}")
+            stopped(f"the checkpoints of the last complete epoch are in {out} (--resume goes on)")
     if not reporting:
         return
     console.print(

@@ -13,6 +13,10 @@ no longer match. The shard processes die with the parent (Linux `PR_SET_PDEATHSI
 build leaves no run writing behind it; a lock (`.lock`) keeps a second build out of the folder
 while one runs, and a rerun removes what a killed one left (hidden temporary folders and files).
 
+Stopped by SIGTERM or Ctrl-C (`KeyboardInterrupt`, see `cosim.cli.StopSignals`), a local build
+stops its shard runs with SIGTERM, waits for them and removes their unfinished folders: what is
+left is the complete shards, the same as a rerun would keep, and no manifest.
+
 Where the shard jobs run is the backend's business (`shard_executor`): `local`, a pool of
 processes on this machine, or `ray`, the same `run_shard` calls as Ray tasks of one CPU each on
 a Ray cluster (the `cluster` extra). With Ray, every node needs the project installed and the
@@ -41,6 +45,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
@@ -173,8 +178,49 @@ def die_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
-    """Simulate one shard in its own process; the folder appears only when complete."""
+class ShardRuns:
+    """The `cosim run` processes of the shards running in this process, so a stop can end them.
+
+    `stop` sends each SIGTERM (each saves and exits, and `run_shard` removes its folder) and
+    refuses to start more.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._running: set[subprocess.Popen[str]] = set()
+        self._stopped = False
+
+    def run(self, cmd: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+        """Run `cmd` to its end, its output captured; raises `DatasetError` once stopped."""
+        with self._lock:
+            if self._stopped:
+                raise DatasetError("the build was stopped before this shard began")
+            proc = subprocess.Popen(
+                cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+            )
+            self._running.add(proc)
+        try:
+            stdout, stderr = proc.communicate()
+        finally:
+            with self._lock:
+                self._running.discard(proc)
+        return subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
+
+    def stop(self) -> None:
+        """SIGTERM every running shard process; start no other."""
+        with self._lock:
+            self._stopped = True
+            for proc in self._running:
+                proc.send_signal(signal.SIGTERM)
+
+
+def run_shard(
+    shard: Shard, out: Path, backend: str = "libsumo", runs: ShardRuns | None = None
+) -> Path:
+    """Simulate one shard in its own process; the folder appears only when complete.
+
+    `runs` keeps track of the process, for a build that may be stopped (`ShardRuns.stop`).
+    """
     final = out / shard.path
     tmp = out / f".{shard.path}.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
@@ -186,7 +232,7 @@ def run_shard(shard: Shard, out: Path, backend: str = "libsumo") -> Path:
         "--predictor", "none",  # a dataset needs no predictions, and runs faster without
     ]  # fmt: skip
     env = {**os.environ, PARENT_ENV: str(os.getpid())}
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
+    proc = (runs or ShardRuns()).run(cmd, env)
     if proc.returncode != 0:
         shutil.rmtree(tmp, ignore_errors=True)  # frees the space a full disk needs
         tail = (proc.stderr.strip().splitlines() or ["no output"])[-1].removeprefix("error: ")
@@ -251,8 +297,15 @@ def shard_executor(
     """
     if backend == "local":
         slots = workers or LOCAL_WORKERS
+        runs = ShardRuns()
         with ThreadPoolExecutor(max_workers=slots) as pool:
-            yield (lambda shard, out: pool.submit(run_shard, shard, out)), slots
+            try:
+                yield (lambda shard, out: pool.submit(run_shard, shard, out, runs=runs)), slots
+            except KeyboardInterrupt:
+                # Stopped (SIGTERM, Ctrl-C): end the shard runs; leaving the pool waits for
+                # them, and each removes its unfinished folder.
+                runs.stop()
+                raise
     elif backend == "ray":
         try:
             import ray

@@ -140,8 +140,12 @@ def _val_metric(val: Mapping[str, Any]) -> float:
     return value if math.isfinite(value) else math.inf
 
 
-def _finish_epoch_files(out: Path) -> None:
-    """Complete the move of an epoch's files that a kill interrupted; drop an incomplete one."""
+def finish_epoch_files(out: Path) -> None:
+    """Complete the move of an epoch's files that a kill interrupted; drop an incomplete one.
+
+    Called before training in `out`, and by `cosim train` when a signal stops it mid-epoch, so
+    that a stopped training leaves one consistent epoch and no hidden folder.
+    """
     ready = out / ".epoch.ready"
     if ready.is_dir():
         for path in sorted(ready.iterdir()):
@@ -169,7 +173,7 @@ def _save_epoch(
     save_checkpoint(staging / "last", model, info)
     save_optimizer(staging / "last.optimizer", optimizer, info.meta)
     os.replace(staging, out / ".epoch.ready")
-    _finish_epoch_files(out)
+    finish_epoch_files(out)
 
 
 @dataclass(frozen=True)
@@ -378,7 +382,7 @@ def _train(
             points = dataset_intentions(train_set, config.n_end, seed, cache)
     out.mkdir(parents=True, exist_ok=True)  # only once the data loaded: bad data touches nothing
     if ddp is None or ddp.rank == 0:
-        _finish_epoch_files(out)
+        finish_epoch_files(out)
     model = build_model(model_name, config, points).to(dev)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
     trainable: TrainableModel = model  # type: ignore[assignment]

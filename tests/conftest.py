@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +24,15 @@ def run_cli(
         timeout=timeout,
         check=False,
     )
+
+
+def default_disposition(signum: int) -> None:
+    """In a child about to run (`preexec_fn`): the default action for `signum`.
+
+    A suite started in the background of a non-interactive shell ignores SIGINT, and a child
+    inherits that; a test that sends a signal gives it the default, as a terminal would.
+    """
+    signal.signal(signum, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="session")

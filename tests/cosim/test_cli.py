@@ -1,4 +1,5 @@
-"""The command line as a user meets it: listings, bad input, Ctrl-C, a user's own network."""
+"""The command line as a user meets it: listings, bad input, Ctrl-C and SIGTERM, a user's own
+network."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cosim.nets import bundled_names
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, default_disposition, run_cli
 
 
 def test_nets_lists_every_bundled_network_with_its_description() -> None:
@@ -99,9 +100,7 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
         [sys.executable, "-m", "cosim", "run", "--net", "ring_merge", "--duration", "3000",
          "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        # A suite started in the background of a non-interactive shell ignores SIGINT, and a
-        # child inherits that: give it the default disposition, as a terminal would.
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=lambda: default_disposition(signal.SIGINT),
     )  # fmt: skip
     # Interrupt once rows are being written (the first batch of the trajectories file is on
     # disk), not after a fixed time: on a busy machine the start alone can take seconds.
@@ -119,6 +118,39 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
     table = pq.read_table(out / "trajectories.parquet")  # a complete, valid file
     assert table.num_rows == doc["summary"]["rows"] > 0
     assert not list(out.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("command", ["run", "record"])
+def test_sigterm_stops_a_hazard_run_as_ctrl_c_does(tmp_path: Path, command: str) -> None:
+    out = tmp_path / "o"
+    rrd = tmp_path / "events.rrd"
+    where = ["--out", str(out)] if command == "run" else ["--out", str(rrd), "--tables", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", command, "--net", "ring_merge", "--hazards", "50",
+         "--predictor", "cv", *where],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: default_disposition(signal.SIGTERM),
+    )  # fmt: skip
+    # Stop once the first event's window is in the tracks file (a row group written).
+    deadline = time.time() + 120
+    while not any(f.stat().st_size > 1000 for f in out.glob(".tracks.parquet.*.tmp")):
+        assert time.time() < deadline and proc.poll() is None, "no event was recorded"
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "stopped by SIGTERM" in err, err
+    doc = json.loads((out / "run.json").read_text())
+    assert doc["summary"]["interrupted"] is True
+    events = pq.read_table(out / "events.parquet")
+    assert 1 <= events.num_rows == doc["summary"]["events"] < 50
+    tracks = pq.read_table(out / "tracks.parquet")  # complete, valid files
+    assert set(tracks["event_id"].to_pylist()) == set(events["event_id"].to_pylist())
+    assert not list(out.glob(".*.tmp"))
+    if command == "record":
+        assert [p.name for p in tmp_path.iterdir() if p.is_file()] == ["events.rrd"]
+        check = run_cli("view", "--check", str(rrd))
+        assert check.returncode == 0 and "a complete Rerun recording" in check.stdout, check
 
 
 @pytest.mark.slow

@@ -1,5 +1,5 @@
-"""`cosim dataset` (3 shards of 1 event) SIGKILLed for real at chosen and random moments, then
-rerun to completion.
+"""`cosim dataset` (3 shards of 1 event) SIGKILLed for real at chosen and random moments, or
+stopped with SIGTERM, then rerun to completion.
 
 Each kill is a real SIGKILL of the real command: at a moment the test chooses from outside (a
 shard half simulated), or from inside, by a `python -c` wrapper of the real command line that
@@ -20,8 +20,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from cosim.dataset import CHECKSUMS, SHARD_FILES, sha256
-from tests.conftest import ROOT, run_cli
+from cosim.dataset import CHECKSUMS, SHARD_FILES, sha256, shard_problem
+from tests.conftest import ROOT, default_disposition, run_cli
 
 ARGS = ["--nets", "highway_merge", "--events", "3", "--events-per-shard", "1", "--seed", "3"]
 TABLES = ("events.parquet", "tracks.parquet", "lanes.parquet")
@@ -136,7 +136,12 @@ def test_killed_at_every_kind_of_moment_then_finished(reference: Path, tmp_path:
     # 5. The last rerun only writes the manifest: the dataset is the uninterrupted one.
     proc = run_cli("dataset", "--out", str(out), *ARGS, "--workers", "1")
     assert proc.returncode == 0, proc.stderr
-    assert not list(out.glob(".*.tmp")), "leftovers of the killed builds"
+    assert_same_dataset(out, reference)
+
+
+def assert_same_dataset(out: Path, reference: Path) -> None:
+    """`out` is finished, verified, with no leftover, and holds `reference`'s shards and split."""
+    assert not list(out.glob(".*.tmp")), "leftovers of the interrupted builds"
     m = json.loads((out / "manifest.json").read_text())
     ids: list[int] = []
     for shard in m["shards"]:
@@ -153,9 +158,34 @@ def test_killed_at_every_kind_of_moment_then_finished(reference: Path, tmp_path:
     assert m["split"] == json.loads((reference / "manifest.json").read_text())["split"]
 
 
-def test_a_missing_or_foreign_checksum_file_means_the_shard_is_redone(tmp_path: Path) -> None:
-    from cosim.dataset import shard_problem
+@pytest.mark.slow
+def test_sigterm_stops_the_shard_runs_keeps_complete_shards_and_a_rerun_finishes(
+    reference: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "ds"
+    build = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "dataset", "--out", str(out), *ARGS, "--workers", "1"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: default_disposition(signal.SIGTERM),
+    )  # fmt: skip
+    wait_for(out / ".shard_0001.tmp" / "lanes.parquet")  # shard 0 done, shard 1 simulating
+    time.sleep(random.uniform(0.0, 1.0))
+    build.send_signal(signal.SIGTERM)  # to the build only, as `kill PID` does
+    _, err = build.communicate(timeout=60)
+    assert build.returncode == 143, err
+    assert "Traceback" not in err and "stopped by SIGTERM: 1 complete shards kept" in err, err
+    # The build stopped its shard run before exiting: nothing runs on, nothing half-written.
+    assert not processes_mentioning(str(out)), "a shard run outlived its build"
+    assert sorted(p.name for p in out.iterdir()) == [".lock", "shard_0000"]
+    assert shard_problem(out / "shard_0000") is None
 
+    proc = run_cli("dataset", "--out", str(out), *ARGS, "--workers", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "simulating it again" not in proc.stderr  # the kept shard was intact
+    assert_same_dataset(out, reference)
+
+
+def test_a_missing_or_foreign_checksum_file_means_the_shard_is_redone(tmp_path: Path) -> None:
     folder = tmp_path / "shard_0000"
     folder.mkdir()
     for name in SHARD_FILES:

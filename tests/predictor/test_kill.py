@@ -1,4 +1,5 @@
-"""`cosim train` SIGKILLed for real, then `--resume`d: the same weights as an uninterrupted run."""
+"""`cosim train` SIGKILLed or stopped with SIGTERM for real, then `--resume`d: the same weights
+as an uninterrupted run."""
 
 from __future__ import annotations
 
@@ -12,9 +13,11 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 from safetensors.torch import load_file
 
-from tests.conftest import ROOT, run_cli
+from predictor.checkpoint import load_checkpoint, load_optimizer
+from tests.conftest import ROOT, default_disposition, run_cli
 
 EPOCHS = 6
 
@@ -33,7 +36,7 @@ def replace_then_die(src, dst):
     if ".epoch.ready" in str(src) and Path(dst).name == "last.json":
         epoch = json.loads(Path(dst).read_text())["meta"]["epoch"]
         if epoch == int(os.environ["KILL_AT_EPOCH"]):
-            os.kill(os.getpid(), signal.SIGKILL)
+            os.kill(os.getpid(), getattr(signal, os.environ["KILL_WITH"]))
 
 
 os.replace = replace_then_die
@@ -60,14 +63,30 @@ def assert_same_weights(a: Path, b: Path) -> None:
     assert [h["val"] for h in history[0]] == [h["val"] for h in history[1]]
 
 
+def killed_mid_move(args: list[str], epoch: int, signame: str) -> subprocess.CompletedProcess[str]:
+    """Run `cosim train ARGS` that sends itself `signame` halfway through moving `epoch`'s
+    files into place."""
+    return subprocess.run(
+        [sys.executable, "-c", KILLING_CLI, *args],
+        cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
+        env={**os.environ, "KILL_AT_EPOCH": str(epoch), "KILL_WITH": signame},
+        preexec_fn=lambda: default_disposition(signal.SIGTERM),
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def reference(dataset_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The training run without interruption."""
+    out = tmp_path_factory.mktemp("train") / "reference"
+    proc = run_cli(*train_args(dataset_dir, out))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
 @pytest.mark.slow
 def test_sigkill_then_resume_gives_the_uninterrupted_result(
-    dataset_dir: Path, tmp_path: Path
+    dataset_dir: Path, reference: Path, tmp_path: Path
 ) -> None:
-    reference = tmp_path / "reference"
-    proc = run_cli(*train_args(dataset_dir, reference))
-    assert proc.returncode == 0, proc.stderr
-
     # Killed from outside at a random moment after the first epoch was written.
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "cosim", *train_args(dataset_dir, out)]
@@ -84,15 +103,57 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(
     assert done < EPOCHS - 1
 
     # Killed from inside while an epoch's files were half moved into place.
-    proc = subprocess.run(
-        [sys.executable, "-c", KILLING_CLI, *train_args(dataset_dir, out), "--resume"],
-        cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
-        env={**os.environ, "KILL_AT_EPOCH": str(done + 1)},
-    )  # fmt: skip
+    proc = killed_mid_move([*train_args(dataset_dir, out), "--resume"], done + 1, "SIGKILL")
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     assert (out / ".epoch.ready").is_dir()
 
     proc = run_cli(*train_args(dataset_dir, out), "--resume")
     assert proc.returncode == 0, proc.stderr
     assert not (out / ".epoch.ready").exists() and not (out / ".epoch.tmp").exists()
+    assert_same_weights(reference, out)
+
+
+def assert_one_consistent_epoch(out: Path) -> int:
+    """`out` holds one epoch's checkpoint, weights and optimizer state together, no leftover;
+    returns that epoch."""
+    assert not (out / ".epoch.ready").exists() and not (out / ".epoch.tmp").exists()
+    model, info = load_checkpoint(out / "last.json", "cpu")  # checks the weights' sha256
+    epoch = int(info.meta["epoch"])
+    optimizer = torch.optim.AdamW(model.parameters())
+    assert load_optimizer(out / "last.optimizer", optimizer)["epoch"] == epoch
+    return epoch
+
+
+@pytest.mark.slow
+def test_sigterm_keeps_one_consistent_epoch_and_resume_finishes(
+    dataset_dir: Path, reference: Path, tmp_path: Path
+) -> None:
+    # Stopped from outside at a random moment after the first epoch was written.
+    out = tmp_path / "stopped"
+    training = subprocess.Popen(
+        [sys.executable, "-m", "cosim", *train_args(dataset_dir, out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: default_disposition(signal.SIGTERM),
+    )  # fmt: skip
+    deadline = time.time() + 120
+    while not (out / "last.json").exists():
+        assert time.time() < deadline and training.poll() is None
+        time.sleep(0.01)
+    time.sleep(random.uniform(0.0, 0.3))
+    training.send_signal(signal.SIGTERM)
+    _, err = training.communicate(timeout=60)
+    assert training.returncode == 143, err
+    assert "Traceback" not in err and "stopped by SIGTERM" in err, err
+    done = assert_one_consistent_epoch(out)
+    assert done < EPOCHS - 1, "finished before it could be stopped"
+
+    # Stopped from inside while the next epoch's files were half moved into place: the
+    # command finishes the move before it exits.
+    proc = killed_mid_move([*train_args(dataset_dir, out), "--resume"], done + 1, "SIGTERM")
+    assert proc.returncode == 143, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert assert_one_consistent_epoch(out) == done + 1
+
+    proc = run_cli(*train_args(dataset_dir, out), "--resume")
+    assert proc.returncode == 0, proc.stderr
     assert_same_weights(reference, out)
