@@ -19,7 +19,9 @@ from safetensors.torch import load_file
 from predictor.checkpoint import load_checkpoint, load_optimizer
 from tests.conftest import ROOT, default_disposition, run_cli
 
-EPOCHS = 6
+EPOCHS = 20
+"""Epochs of 40-60 ms on an idle machine: enough of them that a stop at a random moment up to
+0.3 s after the first one lands before the last."""
 
 KILLING_CLI = """
 import json, os, signal, sys
