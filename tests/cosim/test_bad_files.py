@@ -1,15 +1,18 @@
 """Bad input on purpose: networks SUMO cannot use, a disk that fills up, files that fail to write,
-and no code path that unpickles. Each: a one-line error naming the file, a non-zero exit, and
-nothing else touched."""
+recordings cut short or foreign, and no code path that unpickles. Each: a one-line error naming
+the file, a non-zero exit, and nothing else touched."""
 
 from __future__ import annotations
 
 import ast
+import hashlib
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pyarrow as pa
@@ -81,6 +84,15 @@ def test_the_pickle_check_finds_what_it_looks_for() -> None:
     ]  # fmt: skip
 
 
+UNKNOWN_NODE_NET = (
+    '<net version="1.20"><location netOffset="0,0" convBoundary="0,0,10,0" '
+    'origBoundary="0,0,10,0" projParameter="!"/><edge id="e" from="a" to="b">'
+    '<lane id="e_0" index="0" speed="10" length="10" shape="0,0 10,0"/></edge>'
+    '<junction id="a" type="dead_end" x="0" y="0" incLanes="" intLanes="" shape="0,0"/></net>'
+)
+"""A network sumolib reads and SUMO refuses: an edge to a junction that does not exist."""
+
+
 @pytest.mark.parametrize(
     ("content", "problem"),
     [
@@ -88,11 +100,7 @@ def test_the_pickle_check_finds_what_it_looks_for() -> None:
         ('<net><edge id="e"><lane id="e_0" length="10" shape="0,0 10,0"/></edge></net>',
          "SUMO's reader cannot load this network"),
         # sumolib reads it; SUMO refuses it (an edge to a junction that does not exist).
-        ('<net version="1.20"><location netOffset="0,0" convBoundary="0,0,10,0" '
-         'origBoundary="0,0,10,0" projParameter="!"/><edge id="e" from="a" to="b">'
-         '<lane id="e_0" index="0" speed="10" length="10" shape="0,0 10,0"/></edge>'
-         '<junction id="a" type="dead_end" x="0" y="0" incLanes="" intLanes="" shape="0,0"/>'
-         "</net>", "Unknown to-node 'b'"),
+        (UNKNOWN_NODE_NET, "Unknown to-node 'b'"),
     ],
 )  # fmt: skip
 @pytest.mark.parametrize("hazards", [[], ["--hazards", "2"]])
@@ -110,6 +118,19 @@ def test_a_network_sumo_cannot_use_is_a_one_line_error(
     line = error_line(proc.stderr)
     assert problem in line and str(net) in line
     assert not out.exists()  # nothing written
+
+
+def test_a_record_sumo_cannot_start_leaves_no_recording(tmp_path: Path) -> None:
+    net = tmp_path / "odd.net.xml"
+    net.write_text(UNKNOWN_NODE_NET)
+    routes = tmp_path / "r.rou.xml"
+    routes.write_text('<routes><vehicle id="a" depart="0"><route edges="e"/></vehicle></routes>')
+    rrd = tmp_path / "events.rrd"
+    proc = run_cli("record", "--net", str(net), "--routes", str(routes), "--duration", "5",
+                   "--out", str(rrd))  # fmt: skip
+    assert proc.returncode == 1
+    assert "Unknown to-node 'b'" in error_line(proc.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.net.xml", "r.rou.xml"]
 
 
 def test_a_failed_write_publishes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -180,3 +201,105 @@ def test_a_disk_that_fills_during_a_dataset_keeps_the_shards_before(small_disk: 
     assert not list(out.glob(".*.tmp"))  # the failed shard's files are gone: space freed
     assert json.loads((out / "shard_0000" / "run.json").read_text())["summary"]["events"] == 2
     assert os.statvfs(small_disk).f_bfree > 0
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real `cosim record` of 1 event on ring_merge, constant-velocity predictions."""
+    rrd = tmp_path_factory.mktemp("recording") / "events.rrd"
+    proc = run_cli("record", "--net", "ring_merge", "--hazards", "1", "--predictor", "cv",
+                   "--out", str(rrd))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert not list(rrd.parent.glob(".*")), "a temporary left beside the recording"
+    return rrd
+
+
+def test_a_complete_recording_passes_the_check(recording: Path) -> None:
+    proc = run_cli("view", "--check", str(recording))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"{recording}: a complete Rerun recording (cosim/ring_merge")
+    assert "a layout embedded" in proc.stdout
+
+
+PNG = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(200)
+
+
+@pytest.mark.parametrize(
+    ("cut", "problem"),
+    [
+        ("empty", "empty file (0 bytes), not a Rerun recording"),
+        ("2", "truncated: 2 bytes, less than a recording's header"),  # inside RRF2
+        ("10", "truncated: 10 bytes, less than a recording's header"),  # inside the header
+        ("30", "truncated: it ends at byte 30, inside a message"),  # the first message
+        ("half", "inside a message"),  # in the middle of a chunk
+        ("-1", "truncated: it ends without the footer"),  # the last byte of the footer
+        (
+            "flip",
+            "damaged or unreadable (Rerun: CRC check failed",
+        ),  # a byte of the manifest flipped
+        ("png", "not a Rerun recording: it starts with b'\\x89PNG'"),
+    ],
+)
+def test_a_cut_short_or_foreign_recording_is_refused_before_the_viewer(
+    recording: Path, tmp_path: Path, cut: str, problem: str
+) -> None:
+    data = recording.read_bytes()
+    bad = tmp_path / "bad.rrd"
+    if cut == "png":
+        bad.write_bytes(PNG)
+    elif cut == "empty":
+        bad.write_bytes(b"")
+    elif cut == "half":
+        bad.write_bytes(data[: len(data) // 2])
+    elif cut == "flip":
+        flipped = bytearray(data)
+        flipped[-60] ^= 0xFF
+        bad.write_bytes(bytes(flipped))
+    else:
+        bad.write_bytes(data[: int(cut)])
+    before = hashlib.sha256(bad.read_bytes()).hexdigest()
+    t0 = time.perf_counter()
+    proc = run_cli("view", str(bad), timeout=60)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    line = error_line(proc.stderr)
+    # Nothing else on stderr: a viewer started would have logged its start-up.
+    assert proc.stderr.strip().splitlines() == [line]
+    assert line.startswith(f"error: {bad}: ") and problem in line, line
+    if cut not in ("empty", "png", "flip"):
+        assert "not finished (its writer killed) or an incomplete copy" in line
+    assert time.perf_counter() - t0 < 30
+    assert hashlib.sha256(bad.read_bytes()).hexdigest() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.rrd"]  # nothing written beside it
+
+
+def test_a_missing_recording_or_a_folder_is_a_usage_error(tmp_path: Path) -> None:
+    for path, problem in ((tmp_path / "none.rrd", "no such recording"), (tmp_path, "a folder")):
+        proc = run_cli("view", str(path))
+        assert proc.returncode == 2
+        assert problem in error_line(proc.stderr)
+
+
+def test_a_killed_record_leaves_the_earlier_recording_whole(
+    recording: Path, tmp_path: Path
+) -> None:
+    # `cosim record --overwrite` SIGKILLed mid-run: the recording it was replacing is intact,
+    # and what it had written is a hidden temporary, never a truncated file under the name.
+    rrd = tmp_path / "events.rrd"
+    rrd.write_bytes(recording.read_bytes())
+    before = hashlib.sha256(rrd.read_bytes()).hexdigest()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "record", "--net", "ring_merge", "--hazards", "50",
+         "--predictor", "cv", "--out", str(rrd), "--overwrite"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.time() + 120
+    while not any(p.stat().st_size > 100_000 for p in tmp_path.glob(".events.rrd.*.tmp")):
+        assert time.time() < deadline and proc.poll() is None, "the recording never grew"
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert hashlib.sha256(rrd.read_bytes()).hexdigest() == before
+    assert run_cli("view", "--check", str(rrd)).returncode == 0
+    (left,) = tmp_path.glob(".events.rrd.*.tmp")
+    proc = run_cli("view", str(left))
+    assert proc.returncode == 1 and "truncated" in error_line(proc.stderr)
