@@ -19,7 +19,7 @@ from cosim.run import OUTPUT_FILES, OutputError, RunConfig, prepare_output, run
 from cosim.simulation import SimulationError
 
 if TYPE_CHECKING:
-    from cosim.live import PredictorChoice
+    from cosim.live import PredictionLoop, PredictorChoice
     from cosim.rerun_log import RerunRecording
     from cosim.simulation import Frame
 
@@ -243,7 +243,9 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
         fail(f"unknown backend {opts.backend!r}: use libsumo or traci", code=2)
     spec = _resolve_net(opts.net, opts.routes)
     choice = None
-    if opts.hazards is not None:
+    # `--predictor none` (dataset shards) needs no predictor: cosim.live, which imports torch
+    # (about 2 s of CPU a process), is then not imported at all.
+    if opts.hazards is not None and opts.predictor != "none":
         from cosim.live import choose_predictor
 
         try:
@@ -276,7 +278,6 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
         )
     try:
         if opts.hazards is not None:
-            assert choice is not None
             _run_hazards(spec, out_dir, opts, choice, recording)
         else:
             _run_free(spec, out_dir, opts, recording)
@@ -341,14 +342,13 @@ def _run_hazards(
     spec: netlib.NetSpec,
     out_dir: Path,
     opts: RunOptions,
-    choice: PredictorChoice,
+    choice: PredictorChoice | None,
     recording: RerunRecording | None,
 ) -> None:
+    """A hazard run; `choice` None is `--predictor none` (nothing predicted)."""
     from dataclasses import replace
 
     from cosim.hazards import HazardParams
-    from cosim.inloop import InLoop
-    from cosim.live import PredictionLoop
     from cosim.scenario import HazardRunConfig, HazardRunner, table_ii
 
     assert opts.hazards is not None
@@ -363,13 +363,18 @@ def _run_hazards(
         backend="traci" if opts.gui else opts.backend,  # type: ignore[arg-type]
         gui=opts.gui,
     )
-    prediction = None
-    if choice.model is not None:
+    prediction: PredictionLoop | None = None
+    if choice is not None and choice.model is not None:
         from cosim.lanes import lanes_table
+        from cosim.live import PredictionLoop
 
         lanes = lanes_table(spec.net_file, spec.name)
         prediction = PredictionLoop(choice, lanes, opts.predict_every)
-    observer = InLoop(prediction, recording) if (prediction or recording) else None
+    observer = None
+    if prediction is not None or recording is not None:
+        from cosim.inloop import InLoop  # imports rerun: only when watched
+
+        observer = InLoop(prediction, recording)
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
