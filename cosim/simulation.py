@@ -2,9 +2,11 @@
 
 libsumo runs in-process (fast) by default; TraCI drives `sumo` or `sumo-gui` over a socket.
 
-Vehicle states come from subscriptions (one call per step for all vehicles) and are converted
-once, here, to the project's frame: footprint centre instead of SUMO's front bumper, heading in
-radians (0 = +x, counter-clockwise) instead of navigational degrees.
+Vehicle states are read once per step, for all vehicles: over TraCI from subscriptions (one
+socket round trip), with libsumo by direct calls (in-process they cost less than the per-vehicle
+result maps SUMO builds for subscriptions every step). They are converted once, here, to the
+project's frame: footprint centre instead of SUMO's front bumper, heading in radians (0 = +x,
+counter-clockwise) instead of navigational degrees.
 """
 
 from __future__ import annotations
@@ -202,6 +204,9 @@ class Simulation:
         self._width = np.zeros(0)
         self._vclass: list[str] = []
         self._open = False
+        # libsumo: the states are read with direct calls (see the module docstring); TraCI:
+        # every vehicle is subscribed to `_VEHICLE_VARS` when it departs.
+        self._subscribe = backend != "libsumo"
         self._time = 0.0
         self.lost_vehicles = 0
         self.removed: set[str] = set()
@@ -253,12 +258,14 @@ class Simulation:
     def remove_vehicle(self, vehicle_id: str) -> None:
         """Take a vehicle off the network (e.g. after a collision).
 
-        Its subscription goes first: libsumo fails the next step on a subscription to a vehicle
-        removed by TraCI.
+        Its subscription (TraCI) goes first: SUMO fails the next step on a subscription to a
+        vehicle removed by TraCI.
         """
-        self.api.vehicle.unsubscribe(vehicle_id)
+        if self._subscribe:
+            self.api.vehicle.unsubscribe(vehicle_id)
         self.api.vehicle.remove(vehicle_id)
         self.removed.add(vehicle_id)
+        self._static.pop(vehicle_id, None)  # no longer followed (and not lost)
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self) -> Frame:
@@ -269,7 +276,8 @@ class Simulation:
         self.step_index += 1
         sim = api.simulation.getSubscriptionResults()
         for vid in sim[tc.VAR_DEPARTED_VEHICLES_IDS]:
-            api.vehicle.subscribe(vid, _VEHICLE_VARS)
+            if self._subscribe:
+                api.vehicle.subscribe(vid, _VEHICLE_VARS)
             self._static[vid] = (
                 float(api.vehicle.getLength(vid)),
                 float(api.vehicle.getWidth(vid)),
@@ -290,30 +298,63 @@ class Simulation:
             if sim[tc.VAR_COLLIDING_VEHICLES_NUMBER]
             else []
         )
-        results = api.vehicle.getAllSubscriptionResults()
-        for vid in arrived:  # libsumo may still hold the last values of a vehicle that left
-            results.pop(vid, None)
+        ids, rows, lanes, gone = self._read_states(arrived)
         # A vehicle that is no longer on the road (moved off it, or gone without an arrival)
-        # reports SUMO's invalid value (-2^30) for its position, step after step: drop it.
-        lost = [v for v, r in results.items() if r[tc.VAR_POSITION][0] < INVALID_COORDINATE]
-        for vid in lost:
-            del results[vid]
+        # reports SUMO's invalid value (-2^30) for its position, step after step (and is off
+        # libsumo's vehicle list, `gone`): drop it for good.
+        lost = [i for i, r in enumerate(rows) if r[0] < INVALID_COORDINATE]
+        for i in reversed(lost):
+            vid = ids.pop(i)
+            del rows[i], lanes[i]
             self._static.pop(vid, None)
-            with contextlib.suppress(*TRACI_ERRORS):
-                api.vehicle.unsubscribe(vid)
-        self.lost_vehicles += len(lost)
-        return self._frame(results)
+            if self._subscribe:
+                with contextlib.suppress(*TRACI_ERRORS):
+                    api.vehicle.unsubscribe(vid)
+        for vid in gone:
+            del self._static[vid]
+        self.lost_vehicles += len(lost) + len(gone)
+        return self._frame(ids, rows, lanes)
 
-    def _frame(self, results: dict[str, dict[int, Any]]) -> Frame:
-        # Sorted by id: libsumo reports its vehicles sorted, TraCI in subscription order, and
-        # whatever iterates over a frame (the hazard search) must not depend on the backend.
-        ids = sorted(results)
-        values = [results[vid] for vid in ids]
+    def _read_states(
+        self, arrived: Sequence[str]
+    ) -> tuple[list[str], list[tuple[float, ...]], list[str], list[str]]:
+        """The vehicles followed, sorted by id: (x, y, angle, speed, accel), lane id, and gone.
+
+        Positions are SUMO's front bumper (m), angles navigational degrees. Vehicles off the
+        road (SUMO's invalid position) are still in; `step` drops them. `gone`: followed
+        vehicles libsumo no longer lists (off the road, gone without an arrival), which a
+        subscription reports with the invalid position instead. Sorted by id: libsumo reports
+        its vehicles sorted, TraCI in subscription order, and whatever iterates over a frame
+        (the hazard search) must not depend on the backend.
+        """
+        vehicle = self.api.vehicle
+        if self._subscribe:
+            results = vehicle.getAllSubscriptionResults()
+            for vid in arrived:  # SUMO may still hold the last values of a vehicle that left
+                results.pop(vid, None)
+            ids = sorted(results)
+            values = [results[vid] for vid in ids]
+            rows = [
+                (*v[tc.VAR_POSITION], v[tc.VAR_ANGLE], v[tc.VAR_SPEED], v[tc.VAR_ACCELERATION])
+                for v in values
+            ]
+            return ids, rows, [v[tc.VAR_LANE_ID] for v in values], []
+        # `_static` holds the vehicles followed (departed, not arrived, removed or lost): the
+        # subscribed ones of the TraCI path. libsumo lists only the vehicles on the road.
+        static = self._static
+        listed = vehicle.getIDList()
+        ids = sorted(vid for vid in listed if vid in static)
+        gone = sorted(static.keys() - set(listed)) if len(ids) < len(static) else []
+        position, angle, speed = vehicle.getPosition, vehicle.getAngle, vehicle.getSpeed
+        accel, lane = vehicle.getAcceleration, vehicle.getLaneID
+        rows = [(*position(v), angle(v), speed(v), accel(v)) for v in ids]
+        return ids, rows, [lane(v) for v in ids], gone
+
+    def _frame(self, ids: list[str], rows: list[tuple[float, ...]], lanes: list[str]) -> Frame:
         n = len(ids)
-        pos = np.array([v[tc.VAR_POSITION] for v in values], dtype=np.float64).reshape(n, 2)
-        angle = np.fromiter((v[tc.VAR_ANGLE] for v in values), np.float64, n)
-        speed = np.fromiter((v[tc.VAR_SPEED] for v in values), np.float64, n)
-        accel = np.fromiter((v[tc.VAR_ACCELERATION] for v in values), np.float64, n)
+        # (5, N), each row contiguous: front x, front y, angle, speed, accel.
+        columns = np.array(rows, dtype=np.float64).reshape(n, 5).T.copy()
+        front_x, front_y, angle, speed, accel = columns
         if ids != self._ids:
             # The set of vehicles changed (departures, arrivals): realign the per-vehicle
             # caches. Most steps keep the same ids in the same order and skip this.
@@ -325,8 +366,9 @@ class Simulation:
             self._heading = np.fromiter((last.get(vid, math.nan) for vid in ids), np.float64, n)
             self._ids = ids
         heading = navigational_to_heading(angle)
-        x, y = front_to_centre(pos[:, 0], pos[:, 1], heading, self._length)
-        yaw_rate = np.nan_to_num(wrap_angle(heading - self._heading) / self.dt, nan=0.0)
+        x, y = front_to_centre(front_x, front_y, heading, self._length)
+        yaw_rate = wrap_angle(heading - self._heading) / self.dt
+        yaw_rate[np.isnan(yaw_rate)] = 0.0  # a vehicle's first frame has no previous heading
         self._heading = heading
         if self.kinematics:
             index = {vid: i for i, vid in enumerate(ids)}
@@ -348,6 +390,6 @@ class Simulation:
             yaw_rate=yaw_rate,
             length=self._length,
             width=self._width,
-            lane_id=[v[tc.VAR_LANE_ID] for v in values],
+            lane_id=lanes,
             vclass=self._vclass,
         )
