@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.roads import Path2D
+from cosim.roads import Path2D, clip
 
 G = 9.81
 """Gravity (m/s^2)."""
@@ -191,7 +191,7 @@ class EvasiveDriver:
             want, jerk = -friction, 200.0
         else:
             want, jerk = (-self.plan.brake_decel if braking else 0.0), self.profile.brake_jerk
-        accel = float(np.clip(want, s.accel - jerk * dt, s.accel + jerk * dt))
+        accel = clip(want, s.accel - jerk * dt, s.accel + jerk * dt)
         accel = max(accel, -friction)
         if self.stopped:
             steer_want = 0.0
@@ -206,10 +206,10 @@ class EvasiveDriver:
             kappa = 2.0 * math.sin(alpha) / look
             lat_cap = min(self.profile.lat_accel, math.sqrt(max(friction**2 - accel**2, 0.0)))
             v = max(s.speed, 0.1)
-            kappa = float(np.clip(kappa, -lat_cap / v**2, lat_cap / v**2))
-            steer_want = float(np.clip(math.atan(kappa * self.wheelbase), -0.5, 0.5))
+            kappa = clip(kappa, -lat_cap / v**2, lat_cap / v**2)
+            steer_want = clip(math.atan(kappa * self.wheelbase), -0.5, 0.5)
         step_d = self.profile.steer_rate * dt
-        s.steer = float(np.clip(steer_want, s.steer - step_d, s.steer + step_d))
+        s.steer = clip(steer_want, s.steer - step_d, s.steer + step_d)
         # Integrate (speed never negative: a braking car stops, it does not reverse).
         new_speed = max(0.0, s.speed + accel * dt)
         s.accel = (new_speed - s.speed) / dt

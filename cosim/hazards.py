@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from cosim.drivers import G, VehicleLimits
-from cosim.roads import Path2D, RoadMap
+from cosim.roads import Path2D, RoadMap, clip
 from cosim.simulation import TRACI_ERRORS
 
 CONFLICT_TYPES = ("rear_end", "cut_in", "merge")
@@ -227,7 +227,7 @@ class RearEndHazard(Hazard):
             want, jerk = -POST_CONTACT_DECEL, 200.0
         else:
             want, jerk = (-self.decel if self.t < self.brake_time else 0.0), self.jerk
-        self.accel = float(np.clip(want, self.accel - jerk * dt, self.accel + jerk * dt))
+        self.accel = clip(want, self.accel - jerk * dt, self.accel + jerk * dt)
         self.speed = max(0.0, self.speed + self.accel * dt)
         if -self.accel >= self.threshold and self.speed > 0:
             self.onset = True
@@ -292,7 +292,7 @@ class LaneIntrusion(Hazard):
         if abs(d - self.d0) >= self.threshold:
             self.onset = True
         want = -self.decel if tau > 0.5 else 0.0
-        self.accel = float(np.clip(want, self.accel - 10.0 * dt, self.accel + 10.0 * dt))
+        self.accel = clip(want, self.accel - 10.0 * dt, self.accel + 10.0 * dt)
         new_speed = max(0.0, self.speed + self.accel * dt)
         self.s += 0.5 * (self.speed + new_speed) * dt
         self.speed = new_speed

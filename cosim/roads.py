@@ -24,6 +24,21 @@ class Lane:
     length: float
 
 
+def clip(value: float, lo: float, hi: float) -> float:
+    """`float(np.clip(value, lo, hi))` for scalars, without numpy's per-call cost (a few µs).
+
+    Bit for bit the same result, NaN and signed zeros included: numpy keeps `value` when it
+    equals a bound (`clip(-0.0, 0.0, 1.0)` is -0.0) and a NaN in any argument comes out.
+    The drivers and hazards clip a handful of scalars per vehicle and step.
+    """
+    if value != value:
+        return float(value)
+    v = value if value >= lo else lo
+    if v != v:  # lo is NaN
+        return float(v)
+    return float(v if v <= hi else hi)
+
+
 class Path2D:
     """A polyline (M, 2) in m with arc length, for projecting points onto it.
 
@@ -54,15 +69,13 @@ class Path2D:
         r = rel[i]
         along = float(r @ u)
         d = float(u[0] * r[1] - u[1] * r[0])
-        if i == len(self._unit) - 1 or i == 0:
-            t_i = along  # extrapolate along the end segments
-        else:
-            t_i = float(np.clip(along, 0.0, self._seg_len[i]))
+        # Extrapolated along the end segments, clipped to the segment elsewhere.
+        t_i = along if i == len(self._unit) - 1 or i == 0 else clip(along, 0.0, self._seg_len[i])
         return float(self.s[i] + t_i), d, float(np.arctan2(u[1], u[0]))
 
     def point_at(self, s: float, d: float = 0.0) -> tuple[float, float]:
         """World point (m) at arc length s, offset d to the left (extrapolated past the ends)."""
-        i = int(np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self._unit) - 1))
+        i = min(max(int(np.searchsorted(self.s, s, side="right")) - 1, 0), len(self._unit) - 1)
         u = self._unit[i]
         p = self.points[i] + (s - self.s[i]) * u
         return float(p[0] - d * u[1]), float(p[1] + d * u[0])
