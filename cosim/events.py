@@ -113,16 +113,23 @@ def window_rows(
 
     Keeps every vehicle within `radius` of the target at some frame where both exist.
     """
-    keep: set[str] = set()
-    for f in frames:
-        if target_id not in f.vehicle_id:
-            continue
-        i = f.vehicle_id.index(target_id)
-        near = np.hypot(f.x - f.x[i], f.y - f.y[i]) <= radius
-        keep.update(v for v, n in zip(f.vehicle_id, near.tolist(), strict=True) if n)
+    # All frames' rows at once (R rows); the distance test of each row to its frame's target
+    # is the same elementwise arithmetic as frame by frame.
     counts = [len(f) for f in frames]
-    all_ids = np.array([v for f in frames for v in f.vehicle_id], dtype=object)
-    sel = np.isin(all_ids, np.array(sorted(keep), dtype=object))
+    id_list = [v for f in frames for v in f.vehicle_id]
+    all_ids = np.array(id_list, dtype=object)
+    x = np.concatenate([f.x for f in frames])
+    y = np.concatenate([f.y for f in frames])
+    # The target's row in each frame, -1 where it is absent; its position repeated per row.
+    target_row = np.array([
+        f.vehicle_id.index(target_id) if target_id in f.vehicle_id else -1 for f in frames
+    ], dtype=np.int64)  # fmt: skip
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    present = np.repeat(target_row >= 0, counts)
+    at = np.repeat(np.where(target_row >= 0, starts + target_row, 0), counts)
+    near = present & (np.hypot(x - x[at], y - y[at]) <= radius)
+    keep = set(all_ids[near].tolist())
+    sel = np.fromiter((v in keep for v in id_list), bool, len(id_list))
     frame_index = np.repeat(np.arange(len(frames), dtype=np.int32), counts)[sel]
     ids = all_ids[sel]
     role = np.full(len(ids), "background", dtype=object)
@@ -143,6 +150,7 @@ def window_rows(
         ],
         "vclass": np.array([c for f in frames for c in f.vclass], dtype=object)[sel].tolist(),
     }
-    for name in ("x", "y", "heading", "speed", "accel", "yaw_rate", "length", "width"):
+    cols["x"], cols["y"] = x[sel], y[sel]
+    for name in ("heading", "speed", "accel", "yaw_rate", "length", "width"):
         cols[name] = np.concatenate([getattr(f, name) for f in frames])[sel]
     return WindowRows(columns=cols, vehicles=sorted(keep))

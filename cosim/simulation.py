@@ -12,6 +12,7 @@ counter-clockwise) instead of navigational degrees.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 import shutil
 import subprocess
@@ -352,8 +353,10 @@ class Simulation:
 
     def _frame(self, ids: list[str], rows: list[tuple[float, ...]], lanes: list[str]) -> Frame:
         n = len(ids)
-        # (5, N), each row contiguous: front x, front y, angle, speed, accel.
-        columns = np.array(rows, dtype=np.float64).reshape(n, 5).T.copy()
+        # (5, N), each row contiguous: front x, front y, angle, speed, accel (fromiter over the
+        # flattened rows costs half of np.array on the list of tuples).
+        flat = np.fromiter(itertools.chain.from_iterable(rows), np.float64, 5 * n)
+        columns = flat.reshape(n, 5).T.copy()
         front_x, front_y, angle, speed, accel = columns
         if ids != self._ids:
             # The set of vehicles changed (departures, arrivals): realign the per-vehicle
