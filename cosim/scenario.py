@@ -1,6 +1,6 @@
 """`cosim run --hazards N`: targets drive, hazards strike, drivers react, events are recorded.
 
-The loop per step: read all vehicles (one subscription call), update every active event (onset,
+The loop per step: read all vehicles (`Simulation.step`), update every active event (onset,
 reaction, contact, end of window), look for new hazards for idle targets, then push this step's
 commands (hazard vehicles, evasive drivers) for SUMO's next step.
 """
