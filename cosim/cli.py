@@ -22,7 +22,7 @@ from cosim.run import OUTPUT_FILES, OutputError, RunConfig, prepare_output, run
 from cosim.simulation import SimulationError
 
 if TYPE_CHECKING:
-    from cosim.live import PredictorChoice
+    from cosim.live import PredictionLoop, PredictorChoice
     from cosim.rerun_log import RerunRecording
     from cosim.simulation import Frame
 
@@ -335,7 +335,9 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
         fail(f"unknown backend {opts.backend!r}: use libsumo or traci", code=2)
     spec = _resolve_net(opts.net, opts.routes)
     choice = None
-    if opts.hazards is not None:
+    # `--predictor none` (dataset shards) needs no predictor: cosim.live, which imports torch
+    # (about 2 s of CPU a process), is then not imported at all.
+    if opts.hazards is not None and opts.predictor != "none":
         from cosim.live import choose_predictor
 
         try:
@@ -368,7 +370,6 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
                 rrd, f"{spec.name}-seed{opts.seed}", lanes_table(spec.net_file, spec.name)
             )
         if opts.hazards is not None:
-            assert choice is not None
             interrupted, shortfall = _run_hazards(spec, out_dir, opts, choice, recording)
         else:
             interrupted, shortfall = _run_free(spec, out_dir, opts, recording), None
@@ -452,18 +453,17 @@ def _run_hazards(
     spec: netlib.NetSpec,
     out_dir: Path,
     opts: RunOptions,
-    choice: PredictorChoice,
+    choice: PredictorChoice | None,
     recording: RerunRecording | None,
 ) -> tuple[bool, str | None]:
     """A hazard run: (stopped by a signal, why it recorded fewer events than asked or None).
 
-    Stopped, it has saved the events it finished.
+    `choice` None is `--predictor none` (nothing predicted). Stopped, it has saved the events
+    it finished.
     """
     from dataclasses import replace
 
     from cosim.hazards import HazardParams
-    from cosim.inloop import InLoop
-    from cosim.live import PredictionLoop
     from cosim.scenario import HazardRunConfig, HazardRunner, table_ii
 
     assert opts.hazards is not None
@@ -478,13 +478,18 @@ def _run_hazards(
         backend="traci" if opts.gui else opts.backend,  # type: ignore[arg-type]
         gui=opts.gui,
     )
-    prediction = None
-    if choice.model is not None:
+    prediction: PredictionLoop | None = None
+    if choice is not None and choice.model is not None:
         from cosim.lanes import lanes_table
+        from cosim.live import PredictionLoop
 
         lanes = lanes_table(spec.net_file, spec.name)
         prediction = PredictionLoop(choice, lanes, opts.predict_every)
-    observer = InLoop(prediction, recording) if (prediction or recording) else None
+    observer = None
+    if prediction is not None or recording is not None:
+        from cosim.inloop import InLoop  # imports rerun: only when watched
+
+        observer = InLoop(prediction, recording)
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
