@@ -24,7 +24,7 @@ import numpy as np
 from predictor.build import build_model
 from predictor.checkpoint import DEFAULT_CHECKPOINT, CheckpointInfo, save_checkpoint
 from predictor.config import model_config
-from tools.benchdoc import write_section
+from tools.benchdoc import write_figures, write_section
 
 
 def stand_in(folder: Path) -> Path:
@@ -51,6 +51,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--core", type=int, default=1)
     parser.add_argument("--predictor", type=Path, default=None)
+    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -96,6 +97,16 @@ prediction of the 4 targets: {per_call:.1f} ms (samples from the histories and t
 Recording size: {size / 1e6:.1f} MB, **{size / 1e6 / (sim / 60):.2f} MB per simulated minute**.
 Target: faster than real time with prediction at every step.
 """
+    rtf = f"{rec_s['real_time_factor']:.2f}x"
+    per_minute = f"{size / 1e6 / (sim / 60):.2f} MB per simulated minute"
+    write_figures(
+        args.json,
+        [
+            ("cosim record: real-time factor, 4 targets predicted every step", rtf,
+             f"recording adds {100 * overhead:.0f}% to the loop"),
+            ("cosim record: file size", per_minute, ""),
+        ],
+    )  # fmt: skip
     write_section(
         "record",
         "cosim record: real-time factor and file size",
