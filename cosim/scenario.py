@@ -65,6 +65,14 @@ MIN_TARGET_SPEED = 5.0
 """A target slower than this (m/s) gets no hazard."""
 WRECK_CLEARANCE = 3.0
 """Seconds a crashed background vehicle stays before it is removed."""
+HALTING_SPEED = 0.1
+"""Below this speed (m/s) a vehicle is halting: SUMO's threshold for its waiting time."""
+JAM_TIMEOUT = 60.0
+"""Seconds a vehicle may halt at the head of its queue, held by no red light and no planned
+stop, before it is removed as stuck: what SUMO's `--time-to-teleport` does to a jam, which
+these runs turn off."""
+JAM_LOOKAHEAD = 50.0
+"""A halting vehicle with a leader within this distance (m), or a red light, is held by it."""
 ROUTE_LEFT_MARGIN = (60.0, 8.0)
 """A target and its hazard vehicle need (60 m + 8 s x speed) of route left to stay on the road
 through an event (onset, 5 s window, braking)."""
@@ -124,6 +132,8 @@ class HazardSummary:
     teleports: int = 0
     lost_vehicles: int = 0
     wrecks_removed: int = 0
+    jam_removed: int = 0
+    """Vehicles removed because they halted at the head of a queue for `JAM_TIMEOUT`."""
     stopped_reason: str = ""
     interrupted: bool = False
     online: dict[str, Any] = field(default_factory=dict)
@@ -250,6 +260,7 @@ class HazardRunner:
         self.busy: set[str] = set()  # vehicles in an active event (target, hazard, crashed)
         self.to_remove: set[str] = set()
         self.wrecks: dict[str, float] = {}  # background vehicle -> when to remove it
+        self.halting_since: dict[str, float] = {}  # halting vehicle -> when it last moved
         self.next_event_id = config.first_event_id
         self.summary = HazardSummary(merges_possible=bool(self.merge_from))
         self.event_rows: list[dict[str, Any]] = []
@@ -323,6 +334,7 @@ class HazardRunner:
     def _step(self, frame: Frame, tracks: AtomicParquetWriter) -> None:
         index = {vid: i for i, vid in enumerate(frame.vehicle_id)}
         self._clear_wrecks(frame)
+        self._clear_jams(frame)
         self._maintain_targets(frame, index)
         for ev in list(self.active):
             with self._unless_removed():
@@ -788,6 +800,52 @@ class HazardRunner:
                 if vid in alive:
                     self.sim.remove_vehicle(vid)
                     self.summary.wrecks_removed += 1
+
+    def _clear_jams(self, frame: Frame) -> None:
+        """Remove vehicles that have halted at the head of their queue for `JAM_TIMEOUT` s.
+
+        With teleports off, SUMO leaves a deadlock for ever: on `ring_merge` two vehicles for
+        the off-ramp, one at the end of the lane beside the exit lane and waiting to change
+        into it, one in the exit lane beside it and kept back by its lateral gap, stood for
+        good; the queue behind them spread round the ring, every target stood in it, and the
+        run gave up. A vehicle an event uses, a wreck, one at a red light or a planned stop is
+        left alone, and so is one with a leader ahead: it is queued, not stuck. SUMO is asked
+        nothing until some vehicle has halted that long, so runs without a jam are unchanged.
+        """
+        since = self.halting_since
+        self.halting_since = {
+            frame.vehicle_id[i]: since.get(frame.vehicle_id[i], frame.time)
+            for i in np.flatnonzero(frame.speed < HALTING_SPEED).tolist()
+        }
+        halting = self.halting_since
+        overdue = [v for v, t in halting.items() if frame.time - t >= JAM_TIMEOUT]
+        if not overdue:
+            return
+        in_use = self._in_use()
+        stuck = [
+            v for v in sorted(overdue)
+            if v not in in_use and v not in self.wrecks and v not in self.sim.removed
+            and self._stuck(v)
+        ]  # fmt: skip
+        for vid in stuck:  # decided before any removal: the next in the queue is not stuck
+            self.sim.remove_vehicle(vid)
+            self.summary.jam_removed += 1
+        if stuck:
+            # Everyone halting gets its time again to move off, so the queue behind a removed
+            # vehicle, which has halted as long, is not removed with it.
+            self.halting_since = dict.fromkeys(halting, frame.time)
+
+    def _stuck(self, vid: str) -> bool:
+        """Whether nothing holds a long-halting vehicle: no red light, planned stop or leader."""
+        api = self.api
+        if api.vehicle.isStopped(vid):
+            return False
+        tls = api.vehicle.getNextTLS(vid)  # (id, link index, distance, state) of each signal ahead
+        if tls and tls[0][2] <= JAM_LOOKAHEAD and tls[0][3] in "rRyYu":
+            return False
+        # A leader that has just moved off still counts: the queue behind it is discharging.
+        leader = api.vehicle.getLeader(vid, JAM_LOOKAHEAD)
+        return not (leader and leader[0])
 
     def _remove_overlaps(self, ev: ActiveEvent) -> None:
         """At the end of an event, footprints still overlapping near it are wrecks too."""
