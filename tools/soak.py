@@ -31,6 +31,7 @@ from typing import Any
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from cosim.scenario import JAM_TIMEOUT
 from tools.benchdoc import write_section
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "reliability.md"
@@ -164,6 +165,8 @@ def report(args: argparse.Namespace, f: Mapping[str, Any]) -> str:
             f"| SUMO teleports | {s['teleports']} |",
             f"| vehicles lost (left SUMO mid-event) | {s['lost_vehicles']} |",
             f"| wrecks removed | {s['wrecks_removed']} |",
+            f"| vehicles removed from a jam (stuck {JAM_TIMEOUT:g} s at its head) | "
+            f"{s['jam_removed']} |",
         ]
     if samples:
         tenths = peaks_by_tenth(samples, f["wall"])
