@@ -68,11 +68,11 @@ WRECK_CLEARANCE = 3.0
 HALTING_SPEED = 0.1
 """Below this speed (m/s) a vehicle is halting: SUMO's threshold for its waiting time."""
 JAM_TIMEOUT = 60.0
-"""Seconds a vehicle may halt at the head of its queue, held by no red light and no planned
+"""Seconds a vehicle may halt at the head of its queue, held by no traffic light and no planned
 stop, before it is removed as stuck: what SUMO's `--time-to-teleport` does to a jam, which
 these runs turn off."""
 JAM_LOOKAHEAD = 50.0
-"""A halting vehicle with a leader within this distance (m), or a red light, is held by it."""
+"""A halting vehicle with a leader or a traffic light within this distance (m) is held by it."""
 ROUTE_LEFT_MARGIN = (60.0, 8.0)
 """A target and its hazard vehicle need (60 m + 8 s x speed) of route left to stay on the road
 through an event (onset, 5 s window, braking)."""
@@ -808,9 +808,9 @@ class HazardRunner:
         the off-ramp, one at the end of the lane beside the exit lane and waiting to change
         into it, one in the exit lane beside it and kept back by its lateral gap, stood for
         good; the queue behind them spread round the ring, every target stood in it, and the
-        run gave up. A vehicle an event uses, a wreck, one at a red light or a planned stop is
-        left alone, and so is one with a leader ahead: it is queued, not stuck. SUMO is asked
-        nothing until some vehicle has halted that long, so runs without a jam are unchanged.
+        run gave up. A vehicle an event uses or a wreck is left alone; one held by a traffic
+        light, a planned stop or a leader ahead (queued, not stuck) gets another
+        `JAM_TIMEOUT`. SUMO is asked nothing until some vehicle has halted that long.
         """
         since = self.halting_since
         self.halting_since = {
@@ -822,30 +822,35 @@ class HazardRunner:
         if not overdue:
             return
         in_use = self._in_use()
-        stuck = [
-            v for v in sorted(overdue)
-            if v not in in_use and v not in self.wrecks and v not in self.sim.removed
-            and self._stuck(v)
-        ]  # fmt: skip
+        stuck = []
+        for vid in sorted(overdue):
+            if vid in in_use or vid in self.wrecks or vid in self.sim.removed:
+                continue
+            if self._held(vid):
+                halting[vid] = frame.time  # its wait starts again
+            else:
+                stuck.append(vid)
         for vid in stuck:  # decided before any removal: the next in the queue is not stuck
             self.sim.remove_vehicle(vid)
             self.summary.jam_removed += 1
         if stuck:
             # Everyone halting gets its time again to move off, so the queue behind a removed
-            # vehicle, which has halted as long, is not removed with it.
+            # vehicle, which has halted about as long, is not removed with it.
             self.halting_since = dict.fromkeys(halting, frame.time)
 
-    def _stuck(self, vid: str) -> bool:
-        """Whether nothing holds a long-halting vehicle: no red light, planned stop or leader."""
+    def _held(self, vid: str) -> bool:
+        """Whether something holds a halting vehicle: a traffic light, a planned stop, a leader."""
         api = self.api
         if api.vehicle.isStopped(vid):
-            return False
+            return True
+        # Whatever its state: a light that has just turned green holds a vehicle that has not
+        # yet picked up speed (a truck needs two steps to pass 0.1 m/s); a queue at a light is
+        # the signal's business.
         tls = api.vehicle.getNextTLS(vid)  # (id, link index, distance, state) of each signal ahead
-        if tls and tls[0][2] <= JAM_LOOKAHEAD and tls[0][3] in "rRyYu":
-            return False
-        # A leader that has just moved off still counts: the queue behind it is discharging.
+        if tls and tls[0][2] <= JAM_LOOKAHEAD:
+            return True
         leader = api.vehicle.getLeader(vid, JAM_LOOKAHEAD)
-        return not (leader and leader[0])
+        return bool(leader and leader[0])
 
     def _remove_overlaps(self, ev: ActiveEvent) -> None:
         """At the end of an event, footprints still overlapping near it are wrecks too."""

@@ -95,15 +95,15 @@ def test_a_vehicle_stuck_before_the_off_ramp_is_removed_and_its_queue_drives_on(
     )
     net = nets.with_routes(nets.bundled("ring_merge"), routes)
     stager = Stager({"blocker": float("inf")})
-    summary = _run(net, tmp_path, stager, max_time=STOP + 60.0)
+    summary = _run(net, tmp_path, stager, max_time=STOP + JAM_TIMEOUT + 60.0)
 
     followers = sorted(v for v in stager.seen if v.startswith("exit"))
     queued = [v for v in followers if stager.halted.get(v, 0.0) >= JAM_TIMEOUT]
     assert queued, "nothing queued behind the blocker long enough to be a candidate itself"
-    # The blocker stood through its stop (a stop is no jam), then was removed within a step
-    # or two of having halted JAM_TIMEOUT without one; it never reached the off-ramp.
-    first, last = stager.seen["blocker"]
-    assert STOP - 1.0 <= last <= STOP + 1.0, (first, last)
+    # The blocker stood through its stop (a stop is no jam: its wait starts again), then was
+    # removed at most JAM_TIMEOUT after the stop ended.
+    last = stager.seen["blocker"][1]
+    assert STOP < last <= STOP + JAM_TIMEOUT + 0.1, last
     assert stager.removed == {"blocker"} and summary.jam_removed == 1
     # Its queue, which had halted as long, was not removed with it: every follower left by
     # the end of its route.
@@ -113,14 +113,18 @@ def test_a_vehicle_stuck_before_the_off_ramp_is_removed_and_its_queue_drives_on(
 def test_vehicles_waiting_at_a_long_red_light_are_left_alone(tmp_path: Path) -> None:
     routes = tmp_path / "red.rou.xml"
     # west_in has its green last in the 120 s cycle (90-115 s): from 0 s its red lasts 90 s.
+    # A truck at the head: at 1 m/s^2 it is still below 0.1 m/s in the step the light turns
+    # green, and must not be taken for stuck then (it was, when only a red light held).
     routes.write_text(
         f"""<routes>
     {VTYPE}
+    <vType id="truck" vClass="truck" length="16.5" width="2.55" maxSpeed="25" accel="1.0"
+        decel="4.0" emergencyDecel="7" sigma="0" tau="1.2" lcSpeedGain="0" lcKeepRight="0"/>
     <route id="west_east" edges="west_in east_out"/>
-    <vehicle id="first" type="staged" route="west_east" depart="0" departLane="0"
+    <vehicle id="first" type="truck" route="west_east" depart="0" departLane="0"
         departPos="100" departSpeed="max"/>
     <vehicle id="second" type="staged" route="west_east" depart="2" departLane="0"
-        departPos="100" departSpeed="max"/>
+        departPos="80" departSpeed="max"/>
 </routes>
 """
     )
@@ -129,6 +133,6 @@ def test_vehicles_waiting_at_a_long_red_light_are_left_alone(tmp_path: Path) -> 
     summary = _run(net, tmp_path, stager, max_time=140.0)
 
     assert stager.halted["first"] >= JAM_TIMEOUT  # at the head of its lane, at a red light
-    assert stager.halted["second"] >= JAM_TIMEOUT  # behind it
+    assert stager.halted["second"] >= JAM_TIMEOUT  # queued behind it
     assert summary.jam_removed == 0 and not stager.removed
     assert stager.arrived == {"first", "second"}
