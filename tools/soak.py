@@ -9,7 +9,10 @@ a full window of the target and the hazard in `tracks.parquet`). Writes the `soa
 docs/reliability.md.
 
     nice -n 10 taskset -c 1 python -m tools.soak [--net ring_merge] [--hazards 1000] [--seed 7]
-        [--targets 8] [--max-wall S]
+        [--targets 8] [--predictor none|CKPT] [--max-wall S]
+
+`--predictor none` soaks the simulation alone (about 20x real time, where the default
+predictor at every step of 8 targets holds it near 2x).
 
 With `--max-wall` the run is stopped with Ctrl-C (SIGINT) after S seconds: `cosim run` then
 saves what it recorded, and the figures are those of the events done, marked as such.
@@ -92,12 +95,15 @@ def soak(
     out: Path,
     every: float,
     max_wall: float | None = None,
+    predictor: str | None = None,
 ) -> dict[str, Any]:
     """Run the soak (stopped with SIGINT after `max_wall` s) and return its figures."""
     cmd = [
         sys.executable, "-m", "cosim", "run", "--net", net, "--hazards", str(hazards),
         "--seed", str(seed), "--targets", str(targets), "--out", str(out), "--overwrite",
     ]  # fmt: skip
+    if predictor is not None:
+        cmd += ["--predictor", predictor]
     t0 = time.perf_counter()
     samples: list[tuple[float, int, int]] = []
     with (out.parent / "soak.stderr").open("w") as err:
@@ -145,7 +151,9 @@ def report(args: argparse.Namespace, f: Mapping[str, Any]) -> str:
     samples = f["samples"]
     lines = [
         f"`cosim run --net {args.net} --hazards {args.hazards} --seed {args.seed} "
-        f"--targets {args.targets}` as one child process, its memory sampled every "
+        f"--targets {args.targets}"
+        + (f" --predictor {args.predictor}" if args.predictor is not None else "")
+        + "` as one child process, its memory sampled every "
         f"{args.every:g} s ({len(samples)} samples).",
         "",
         "| figure | value |",
@@ -200,12 +208,18 @@ def main() -> None:
     parser.add_argument("--hazards", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--targets", type=int, default=8)
+    parser.add_argument(
+        "--predictor", default=None, help="cosim run --predictor (default: its default model)"
+    )
     parser.add_argument("--every", type=float, default=2.0, help="RSS sampling period (s)")
     parser.add_argument("--max-wall", type=float, default=None, help="stop after S seconds")
     parser.add_argument("--no-doc", action="store_true")
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp(prefix="soak_")) / "run"
-    figures = soak(args.net, args.hazards, args.seed, args.targets, out, args.every, args.max_wall)
+    figures = soak(
+        args.net, args.hazards, args.seed, args.targets, out, args.every, args.max_wall,
+        args.predictor,
+    )  # fmt: skip
     body = report(args, figures)
     if not args.no_doc:
         command = " ".join(["python -m tools.soak", *sys.argv[1:]])
