@@ -26,6 +26,9 @@ from predictor.layers import (
 )
 from predictor.samples import Batch
 
+SCENE_FIELDS = ("agents", "agents_valid", "risk", "map", "map_valid")
+"""The `Batch` fields the encoder reads, in the order of `SceneEncoder.encode`'s arguments."""
+
 
 @dataclass(frozen=True)
 class SceneEncoding:
@@ -130,20 +133,39 @@ class SceneEncoder(nn.Module):
         return trajectory_anchor(position, vel[:, :, None].expand_as(position))
 
     def forward(self, batch: Batch) -> SceneEncoding:
-        """Encode a batch."""
-        a_valid_steps = batch.agents_valid
-        a_in = torch.cat([batch.agents, a_valid_steps[..., None].to(batch.agents.dtype)], dim=-1)
+        """Encode a batch: its `SCENE_FIELDS`, the only ones the model reads."""
+        return self.encode(*(getattr(batch, name) for name in SCENE_FIELDS))
+
+    def encode(
+        self,
+        agents: torch.Tensor,
+        agents_valid: torch.Tensor,
+        risk: torch.Tensor,
+        map: torch.Tensor,
+        map_valid: torch.Tensor,
+    ) -> SceneEncoding:
+        """Encode the scene tensors of a batch (`Batch`'s fields of the same names).
+
+        Args:
+            agents: `(B, N, Th, len(AGENT_LAYOUT))` agent histories.
+            agents_valid: `(B, N, Th)` bool.
+            risk: `(B, N, Th, len(RISK_LAYOUT))` risk histories (unread without RSE).
+            map: `(B, M, P, len(MAP_LAYOUT))` map polylines.
+            map_valid: `(B, M, P)` bool.
+        """
+        a_valid_steps = agents_valid
+        a_in = torch.cat([agents, a_valid_steps[..., None].to(agents.dtype)], dim=-1)
         f_a = self.agent_encoder(a_in * self.agent_input_scale, a_valid_steps)
-        f_m = self.map_encoder(batch.map * self.map_input_scale, batch.map_valid)
+        f_m = self.map_encoder(map * self.map_input_scale, map_valid)
         a_valid = a_valid_steps.any(dim=-1)
-        m_valid = batch.map_valid.any(dim=-1)
-        a_pos = agent_positions(batch.agents, a_valid_steps)
-        m_pos = polyline_centres(batch.map, batch.map_valid)
+        m_valid = map_valid.any(dim=-1)
+        a_pos = agent_positions(agents, a_valid_steps)
+        m_pos = polyline_centres(map, map_valid)
         tokens = [f_a, f_m]
         positions = [a_pos, m_pos]
         valid = [a_valid, m_valid]
         if self.risk_encoder is not None:
-            r_in = torch.cat([batch.risk, a_valid_steps[..., None].to(batch.risk.dtype)], dim=-1)
+            r_in = torch.cat([risk, a_valid_steps[..., None].to(risk.dtype)], dim=-1)
             tokens.append(self.risk_encoder(r_in * self.risk_input_scale, a_valid_steps))
             positions.append(a_pos)
             valid.append(a_valid)
@@ -159,7 +181,7 @@ class SceneEncoder(nn.Module):
 
         b, tf = e_a.shape[0], self.config.task.future_steps
         raw = self.dense_head(e_a).view(b, n, tf, len(TRAJECTORY_LAYOUT))
-        dense = self.dense_output(raw, self.constant_velocity_anchor(batch.agents, a_valid_steps))
+        dense = self.dense_output(raw, self.constant_velocity_anchor(agents, a_valid_steps))
         # Dense future fusion (MTR): the predicted future positions and velocities of every
         # agent, encoded, refine its token for the decoder.
         future_states = dense[..., _FUSED].flatten(2)

@@ -19,8 +19,6 @@ from predictor.features import (
     TRAJECTORY_PRIOR_LOG_STD,
 )
 
-_ANCHORED = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y", "vx", "vy")
-
 
 def mlp(dims: Sequence[int], final_activation: bool = False) -> nn.Sequential:
     """Linear layers through `dims` (`dims[0]` in, `dims[-1]` out), LayerNorm + ReLU between.
@@ -180,9 +178,11 @@ class PolylineEncoder(nn.Module):
         ).index_select(0, polyline)
         y = self.post[1:](y)  # (n, H), >= 0
         pooled = _max_pool(y, polyline, b * k)
-        any_valid = valid.any(dim=-1).reshape(-1)
+        # index_copy, not `out[mask] = ...`: a traced assignment drops the value's leading
+        # dimensions of size 1 with constant sizes, and one valid polyline would bake in.
+        encoded = valid.any(dim=-1).reshape(-1).nonzero().squeeze(1)
         out = points.new_zeros((b * k, self.d_out))
-        out[any_valid] = self.out(pooled[any_valid])
+        out = out.index_copy(0, encoded, self.out(pooled.index_select(0, encoded)))
         return out.view(b, k, self.d_out)
 
 
@@ -221,9 +221,12 @@ def trajectory_anchor(position: torch.Tensor, velocity: torch.Tensor) -> torch.T
     0 elsewhere. Positions reach 100+ m in 5 s; from a zero start the NLL first inflates the
     standard deviations and the means crawl, so a prior path conditions training.
     """
-    anchor = position.new_zeros((*position.shape[:-1], len(TRAJECTORY_LAYOUT)))
-    anchor[..., _ANCHORED] = torch.cat([position, velocity], dim=-1)
-    return anchor
+    # Stacked, not assigned into zeros: a traced assignment drops the value's leading
+    # dimensions of size 1 with constant sizes (`RiskAwarePredictor.predict` is traced).
+    zero = position.new_zeros(position.shape[:-1])
+    fields = {"mu_x": position[..., 0], "mu_y": position[..., 1]}
+    fields |= {"vx": velocity[..., 0], "vy": velocity[..., 1]}
+    return torch.stack([fields.get(f, zero) for f in TRAJECTORY_LAYOUT.fields], dim=-1)
 
 
 class TrajectoryOutput(nn.Module):

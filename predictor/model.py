@@ -8,6 +8,7 @@ is the MTR baseline.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -15,7 +16,7 @@ from torch import nn
 
 from predictor.config import ModelConfig
 from predictor.decoder import IntentionDecoder, LayerPrediction
-from predictor.encoder import SceneEncoder, SceneEncoding
+from predictor.encoder import SCENE_FIELDS, SceneEncoder, SceneEncoding
 from predictor.features import TRAJECTORY_LAYOUT
 from predictor.losses import LossTerms, risk_aware_loss
 from predictor.prediction import Prediction, batch_nms, inference
@@ -49,6 +50,9 @@ class RiskAwarePredictor(nn.Module):
             `predictor.intentions`.
     """
 
+    traced = True
+    """`predict` runs a TorchScript trace (False: eager PyTorch, the same numbers)."""
+
     def __init__(self, config: ModelConfig, intention_points: torch.Tensor) -> None:
         super().__init__()
         self.config = config
@@ -80,9 +84,59 @@ class RiskAwarePredictor(nn.Module):
         """Forward and loss in one call."""
         return self.loss_from(self(batch), batch)
 
-    def prediction_from(self, output: ModelOutput) -> Prediction:
-        """The top `n_modes` modes after NMS, by decreasing probability."""
-        final = output.final
+    def final_layer(
+        self,
+        agents: torch.Tensor,
+        agents_valid: torch.Tensor,
+        risk: torch.Tensor,
+        map: torch.Tensor,
+        map_valid: torch.Tensor,
+    ) -> tuple[torch.Tensor, ...]:
+        """The last decoder layer's predictions from the scene tensors (`SCENE_FIELDS`).
+
+        Only that layer's heads run. Returns its trajectories `(B, Q, Tf, 7)`, logits
+        `(B, Q)` and, with APR, risk `(B, Q, Tf, 3)` (`LayerPrediction`'s fields), as a
+        tuple of tensors: what `torch.jit.trace` can record.
+        """
+        encoding = self.encoder.encode(agents, agents_valid, risk, map, map_valid)
+        final = self.decoder(encoding, every_layer=False)[-1]
+        if final.risk is None:
+            return final.trajectories, final.logits
+        return final.trajectories, final.logits, final.risk
+
+    def _traced_final_layer(self, scene: tuple[torch.Tensor, ...]) -> torch.jit.ScriptModule:
+        """`final_layer` traced by TorchScript, traced again when the weights move.
+
+        The trace runs the same kernels without Python between them: 1 target in about
+        half the time, 8 in three quarters (docs/benchmarks.md), with identical outputs
+        (tests/predictor/test_model.py). Shapes are not baked in: every size, the valid
+        points PointNet gathers included, is recorded as an operation on the inputs. The
+        trace shares the model's parameters, so in-place updates (an optimiser step,
+        `load_state_dict`) reach it; a move to another device or dtype makes new tensors
+        and a new trace. Kept out of the module tree (no submodule, nothing in the state dict).
+        """
+        # The parameters listed once: walking the module tree costs about 0.7 ms a call.
+        params = self.__dict__.get("_parameter_list")
+        if params is None:
+            params = self.__dict__["_parameter_list"] = list(self.parameters())
+        key = (scene[0].device, scene[0].dtype, tuple(p.data_ptr() for p in params))
+        cached = self.__dict__.get("_trace")
+        if cached is None or cached[0] != key:
+            with warnings.catch_warnings():
+                # `torch.jit.trace` is deprecated in favour of torch.compile and
+                # torch.export; torch.compile runs the PointNets only 12 % faster than
+                # eager, after 40 s of compiling. sine_embedding's width check (a tracer
+                # warning) is a constant of the config.
+                warnings.simplefilter("ignore")
+                traced = torch.jit.trace(  # type: ignore[no-untyped-call]
+                    _FinalLayer(self), scene, check_trace=False
+                )
+            self.__dict__["_trace"] = cached = (key, traced)
+        module: torch.jit.ScriptModule = cached[1]
+        return module
+
+    def prediction_from(self, final: LayerPrediction) -> Prediction:
+        """The top `n_modes` modes of the last decoder layer, by decreasing probability (NMS)."""
         scores = final.logits.softmax(dim=-1)
         keep = batch_nms(final.trajectories, scores, self.config.n_modes, self.config.nms_distance)
         kept_scores = torch.gather(scores, 1, keep)
@@ -104,7 +158,26 @@ class RiskAwarePredictor(nn.Module):
         )
 
     def predict(self, batch: Batch) -> Prediction:
-        """Predict every target of the batch in one call (eval mode, no gradients)."""
+        """Predict every target of the batch in one call (eval mode, no gradients).
+
+        Runs the trace of `final_layer` (`_traced_final_layer`) unless `traced` is False.
+        """
+        scene = tuple(getattr(batch, name) for name in SCENE_FIELDS)
         with inference(self):
-            encoding = self.encoder(batch)
-            return self.prediction_from(ModelOutput(encoding, self.decoder(encoding, False)))
+            run = self._traced_final_layer(scene) if self.traced else self.final_layer
+            out = run(*scene)
+            return self.prediction_from(
+                LayerPrediction(out[0], out[1], out[2] if len(out) > 2 else None)
+            )
+
+
+class _FinalLayer(nn.Module):
+    """`RiskAwarePredictor.final_layer` as a module's forward: what `torch.jit.trace` takes."""
+
+    def __init__(self, model: RiskAwarePredictor) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, *scene: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """`final_layer` of the scene tensors."""
+        return self.model.final_layer(*scene)
