@@ -152,7 +152,15 @@ def main() -> None:
                     lambda batch=batch, model=model: model.predict(batch),  # type: ignore[operator]
                     args.repeat,
                 )
-                rows.append((label, model_name, params, b, median, p95))
+                eager = float("nan")
+                if hasattr(model, "traced"):  # side by side: the same calls without the trace
+                    model.traced = False
+                    eager, _ = timed(
+                        lambda batch=batch, model=model: model.predict(batch),  # type: ignore[operator]
+                        args.repeat,
+                    )
+                    model.traced = True
+                rows.append((label, model_name, params, b, median, p95, eager))
         # Building samples from tables: the same events, taken 8 at a time.
         run = next(iter(sorted(Path(data).glob("**/events.parquet")))).parent
         events = pq.read_table(run / "events.parquet")
@@ -170,11 +178,14 @@ def main() -> None:
         in_loop = [(path.name, *row) for path in checkpoints for row in loop_latency(run, path)]
 
     lines = [
-        "| checkpoint | model | parameters | targets | predict median (ms) | p95 (ms) |",
-        "|---|---|---:|---:|---:|---:|",
+        "| checkpoint | model | parameters | targets | predict median (ms) | p95 (ms) "
+        "| eager PyTorch median (ms) |",
+        "|---|---|---:|---:|---:|---:|---:|",
     ]
-    for name, model_name, params, b, median, p95 in rows:
-        lines.append(f"| {name} | {model_name} | {params:,} | {b} | {median:.1f} | {p95:.1f} |")
+    for name, model_name, params, b, median, p95, eager in rows:
+        lines.append(
+            f"| {name} | {model_name} | {params:,} | {b} | {median:.1f} | {p95:.1f} | {eager:.1f} |"
+        )
     lines += [
         "",
         "Building the samples from the tables (agent frames, map polylines, risk features, and"
@@ -201,12 +212,13 @@ def main() -> None:
         if small
         else "No risk_aware checkpoint measured."
     )
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     body = (
-        f"One core, one torch thread, {args.repeat} calls after 3 warm-ups, CPU time. "
-        + verdict
-        + "\n\n"
-        + "\n".join(lines)
-        + "\n"
+        f"One core, one torch thread, {args.repeat} calls after 3 warm-ups, CPU time. `predict` "
+        "runs a TorchScript trace of the encoder and the last decoder layer "
+        "(`RiskAwarePredictor.traced`); the eager column is the same calls without it, "
+        f"measured in the same process. Load average while measuring: {load:.1f} on "
+        f"{os.cpu_count()} CPUs. " + verdict + "\n\n" + "\n".join(lines) + "\n"
     )
     print(body)
     write_figures(
@@ -214,7 +226,7 @@ def main() -> None:
         [
             (f"inference latency, {name}, {b} target{'s' if b > 1 else ''}", f"{median:.1f} ms",
              f"p95 {p95:.1f} ms; the target: {TARGET_MS:.0f} ms for 8")
-            for name, _, _, b, median, p95 in rows
+            for name, _, _, b, median, p95, _ in rows
         ],
     )  # fmt: skip
     if not args.no_doc:
