@@ -20,7 +20,7 @@ import sumolib
 
 from tools import build_nets
 
-REQUIRED = ("ring_merge", "highway_merge", "curved_road", "urban_intersection")
+REQUIRED = ("ring_merge", "highway_merge", "curved_road", "urban_intersection", "rural_merge")
 NAMES = build_nets.net_names()
 
 TRAFFIC_DURATION = 600.0
@@ -32,6 +32,7 @@ MAIN_COUNT_RANGE = {
     "highway_merge": (60, 160),
     "curved_road": (30, 110),
     "urban_intersection": (10, 60),
+    "rural_merge": (30, 90),
 }
 
 LONGEST_STANDSTILL = {
@@ -41,6 +42,7 @@ LONGEST_STANDSTILL = {
     "highway_merge": 60.0,
     "curved_road": 10.0,
     "urban_intersection": 150.0,
+    "rural_merge": 60.0,
 }
 
 
@@ -264,6 +266,30 @@ def test_curved_road_curves_have_radii_of_150_to_400_m(nets):
             for radii in curves:
                 assert min(radii) >= 150
                 assert sorted(radii)[len(radii) // 2] <= 400
+
+
+def test_rural_merge_is_a_two_lane_curved_road_with_an_acceleration_lane_on_a_curve(nets):
+    net, m = nets["rural_merge"], meta("rural_merge")
+    acc = acceleration_edge(net, m["on_ramp_edges"], m["main_edges"])
+    main = [net.getEdge(e) for e in m["main_edges"]]
+    assert [e.getLaneNumber() for e in main] == [3 if e is acc else 2 for e in main]
+    assert all(e.getSpeed() == pytest.approx(25.0) for e in main)  # 90 km/h
+    lanes = acc.getLanes()
+    assert lanes[0].getOutgoing() == []
+    assert lanes[0].getLength() >= 150
+    ramps = [net.getEdge(e) for e in m["on_ramp_edges"] if e not in m["main_edges"]]
+    feeding = {c.getToLane().getID() for r in ramps for c in r.getOutgoing()[acc]}
+    assert feeding == {lanes[0].getID()}
+    # The main lanes through the net: the S-curve (two reverse curves), the merge curve, one
+    # more; the acceleration lane is curved along all its length.
+    for lane_index in range(2):
+        shape = [p for e in main for p in e.getLanes()[lane_index + (e is acc)].getShape()]
+        curves = curve_radii(shape)
+        assert len(curves) == 4, f"lane {lane_index}: {len(curves)} curves"
+        for radii in curves:
+            assert 200 <= min(radii) <= sorted(radii)[len(radii) // 2] <= 700
+    (curve,) = curve_radii(lanes[0].getShape())
+    assert 500 <= min(curve) <= max(curve) <= 700
 
 
 def test_urban_intersection_is_signalised_with_four_two_lane_approaches(nets):
