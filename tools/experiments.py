@@ -444,9 +444,13 @@ def report(out: Path, path: Path, data: Path | None, command: str) -> str:
             "`cosim dataset ... --holdout-net NET`, train on it, and rerun.\n"
         )
     else:
+        where = Path(holdout["data"]["dir"])
+        if where.is_absolute() and where.is_relative_to(Path.cwd()):
+            where = where.relative_to(Path.cwd())  # as the commands above name it
+        parts.append(dataset_section(where))
         parts.append(
-            f"`{holdout['data']['dir']}`, split `{holdout['data']['split']}`: "
-            f"{holdout['data']['samples']} samples ({group_counts(holdout)}).\n"
+            f"Split `{holdout['data']['split']}`: {holdout['data']['samples']} samples "
+            f"({group_counts(holdout)}).\n"
         )
         rows = titled(holdout, MAIN)
         for caption, columns in (("Table III", TABLE_III), ("Table IV", TABLE_IV)):
