@@ -61,6 +61,9 @@ class RunSummary:
     steps: int = 0
     simulated_time: float = 0.0
     wall_time: float = 0.0
+    cpu_time: float = 0.0
+    """CPU seconds of the process (SUMO runs in it with libsumo) over the loop: unlike the wall
+    time, not inflated by other jobs sharing the core."""
     real_time_factor: float = 0.0
     vehicles_seen: int = 0
     max_vehicles: int = 0
@@ -122,7 +125,7 @@ def run(
         gui=config.gui,
         extra_args=config.extra_sumo_args,
     )
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     recorder = TrajectoryRecorder(out / "trajectories.parquet")
     try:
         with sim, recorder:
@@ -142,6 +145,7 @@ def run(
         summary.interrupted = True
         recorder.close()  # idempotent: publishes what was recorded
     summary.wall_time = time.perf_counter() - t0
+    summary.cpu_time = time.process_time() - cpu0
     summary.simulated_time = summary.steps * sim.dt
     summary.real_time_factor = summary.simulated_time / max(summary.wall_time, 1e-9)
     summary.vehicles_seen = len(seen)

@@ -127,6 +127,8 @@ class HazardSummary:
     steps: int = 0
     simulated_time: float = 0.0
     wall_time: float = 0.0
+    cpu_time: float = 0.0
+    """CPU seconds of the process over the loop (SUMO included with libsumo)."""
     real_time_factor: float = 0.0
     events_per_hour: float = 0.0
     teleports: int = 0
@@ -275,7 +277,7 @@ class HazardRunner:
         sim = Simulation(self.net, cfg.seed, cfg.scale, cfg.backend, cfg.gui, cfg.extra_sumo_args)
         self.sim = sim
         self.api = sim.api
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         recorder = (
             TrajectoryRecorder(self.out / "trajectories.parquet")
             if cfg.record_trajectories
@@ -323,6 +325,7 @@ class HazardRunner:
             )
         s = self.summary
         s.wall_time = time.perf_counter() - t0
+        s.cpu_time = time.process_time() - cpu0
         s.simulated_time = s.steps * STEP
         s.real_time_factor = s.simulated_time / max(s.wall_time, 1e-9)
         s.events_per_hour = s.events / max(s.wall_time, 1e-9) * 3600.0

@@ -148,4 +148,5 @@ def test_run_json_describes_the_run(libsumo_run: Path) -> None:
     assert s["steps"] == round(DURATION / STEP_LENGTH)
     assert s["simulated_time"] == pytest.approx(DURATION)
     assert s["teleports"] == 0
+    assert 0 < s["cpu_time"] < s["wall_time"] + 0.5  # one thread: no more CPU than wall time
     assert s["rows"] == pq.read_metadata(libsumo_run / "trajectories.parquet").num_rows
