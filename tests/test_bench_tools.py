@@ -54,3 +54,30 @@ def test_profile_parts_and_the_growth_exponent() -> None:
     assert part("/usr/lib/python3.11/re/_parser.py", "_parse") == "other"
     assert bench_scaling.loglog_slope([50, 100, 200, 400], [1, 2, 4, 8]) == pytest.approx(1.0)
     assert bench_scaling.loglog_slope([50, 100, 200], [1, 4, 16]) == pytest.approx(2.0)
+
+
+def test_sumo_alone_drops_only_the_sublane_option() -> None:
+    options = ["--net-file", "n.net.xml", "--lateral-resolution", "0.8", "--seed", "1"]
+    assert bench_scaling.without_sublanes(options) == ["--net-file", "n.net.xml", "--seed", "1"]
+    with pytest.raises(ValueError, match="no --lateral-resolution"):
+        bench_scaling.without_sublanes(["--seed", "1"])
+
+
+def test_ring_demand_fills_the_ring_with_the_vehicles_asked_for(tmp_path: Path) -> None:
+    import xml.etree.ElementTree as ET
+
+    from cosim.nets import bundled
+    from cosim.sumo_options import sumo_args
+
+    routes = bench_scaling.ring_routes(tmp_path, 120)
+    flows = {f.get("id"): f for f in ET.parse(routes).getroot().iter("flow")}
+    circulating = [flows["circ_north"], flows["circ_south"]]
+    assert sum(int(f.get("number", 0)) for f in circulating) == 120
+    assert all(f.get("departSpeed") == "0" and f.get("end") == "10" for f in circulating)
+    bundled_flows = ET.parse(bundled("ring_merge").route_files[0]).getroot().iter("flow")
+    ramp = {f.get("id"): f.attrib for f in bundled_flows if f.get("id", "").startswith("ramp")}
+    assert ramp and all(flows[k].attrib == v for k, v in ramp.items())
+    # Real SUMO, stepped alone: all 120 are on the ring within the 20 s (400 steps).
+    options = sumo_args(bundled("ring_merge").net_file, [routes], seed=1)
+    ms, mean_vehicles, at_end = bench_scaling.sumo_alone_run(options, 400, sublanes=True)
+    assert ms > 0 and mean_vehicles < at_end and at_end >= 120
