@@ -329,13 +329,14 @@ def plot(
             alpha=0.6,
             label="proportional to cosim's first point",
         )
-        for sub, style, name in (
-            (True, "s--", "SUMO alone"),
-            (False, "^-.", "SUMO alone, no sublanes"),
+        for sub, style, colour, name in (
+            (True, "s--", "C1", "SUMO alone"),
+            (False, "^-.", "C2", "SUMO alone, no sublanes"),
         ):
             alone = [p.alone[sub] for p in points if p.alone is not None]
             if alone:
-                ax.plot([a[1] for a in alone], [a[0] for a in alone], style, label=name)
+                xy = [a[1] for a in alone], [a[0] for a in alone]
+                ax.plot(*xy, style, color=colour, label=name)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xticks(v, [f"{x:.0f}" for x in v])
@@ -359,6 +360,8 @@ def plot(
     ax.plot(n, [workers[n[0]][0] * w / n[0] for w in n], ":", label="linear")
     ax.set(xlabel="workers (one core each)", ylabel="events per second",
            title="cosim dataset", xticks=n, ylim=(0, None))  # fmt: skip
+    if len(n) == 1:
+        ax.set_title("cosim dataset (one free core: one worker measured)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -414,8 +417,8 @@ def main() -> None:
     for i, scale in enumerate(grid_scales):
         args_ = ["--net", str(grid), "--duration", f"{grid_duration:g}", *seed,
                  "--scale", f"{scale:g}"]  # fmt: skip
-        profiled = i in (0, len(grid_scales) - 1)
-        vehicles[grid_label].append(measure(tmp, grid_label, scale, args_, profiled, alone=True))
+        ends = i in (0, len(grid_scales) - 1)  # SUMO alone too, there only: it stays linear
+        vehicles[grid_label].append(measure(tmp, grid_label, scale, args_, ends, alone=ends))
     targets = []
     for i, n in enumerate(target_counts):
         args_ = ["--net", "ring_merge", "--duration", f"{duration:g}", *seed,
