@@ -10,8 +10,9 @@ STEP_LENGTH = 0.05
 
 LATERAL_RESOLUTION = 0.8
 """Sublane width (m). The sublane model makes lane changes continuous (no one-step jumps) and
-checks lateral gaps between all vehicles on a lane, so cut-in contacts are not missed; it costs
-little at motorway densities (see docs/simulation.md)."""
+checks lateral gaps between all vehicles on a lane, so cut-in contacts are not missed. It is
+most of SUMO's step, and grows faster than the vehicles on a crowded lane: on `ring_merge`, 77 %
+of the step at 50 vehicles, 86 % at 370 (docs/benchmarks.md, "Reading the scaling figures")."""
 
 
 def sumo_args(
