@@ -4,7 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 ARGS ?= --net ring_merge --hazards 50 --seed 1 --out runs/ring_merge --overwrite
 
-# The shipped checkpoints (docs/predictor.md): the dataset, both trainings, the copies.
+# The shipped checkpoints (docs/predictor.md): the dataset, both trainings, the copies. The
+# dataset was made by the first driver population (--drivers v1, docs/events.md).
 DATA ?= runs/ds5k
 TRAIN_ARGS ?= --config small --epochs 8 --lr 1e-3 --batch-size 32 --before-onset 20,40 --seed 0
 
@@ -32,7 +33,7 @@ lint: venv
 	$(BIN)/mypy
 
 checkpoints: venv
-	$(BIN)/cosim dataset --events 5000 --workers 2 --targets 8 --seed 0 --out $(DATA)
+	$(BIN)/cosim dataset --events 5000 --workers 2 --targets 8 --seed 0 --drivers v1 --out $(DATA)
 	$(BIN)/cosim train --data $(DATA) --model risk_aware $(TRAIN_ARGS) --out runs/train/risk_aware
 	$(BIN)/cosim train --data $(DATA) --model mtr $(TRAIN_ARGS) --out runs/train/mtr
 	$(BIN)/python -m tools.ship_checkpoint runs/train/risk_aware/best.json --data $(DATA)

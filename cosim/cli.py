@@ -18,6 +18,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from typer.core import TyperGroup
 
 from cosim import nets as netlib
+from cosim.drivers import DEFAULT_DRIVERS, POPULATIONS
 from cosim.run import OUTPUT_FILES, OutputError, RunConfig, prepare_output, run
 from cosim.simulation import SimulationError
 
@@ -177,6 +178,13 @@ PredictorOpt = Annotated[
         show_default=False,
     ),
 ]
+DriversOpt = Annotated[
+    str,
+    typer.Option(
+        help="With --hazards: the driver population, v2 (tuned to the paper's manoeuvre mix) "
+        "or v1 (the one that made the shipped dataset and checkpoints)."
+    ),
+]
 PredictEveryOpt = Annotated[
     int, typer.Option(help="With --hazards: predict the targets every k-th step.", min=1)
 ]
@@ -200,6 +208,7 @@ class RunOptions:
     gui: bool
     predictor: str | None
     predict_every: int
+    drivers: str = DEFAULT_DRIVERS
 
 
 @app.command("run")
@@ -221,6 +230,7 @@ def run_command(
     gui: GuiOpt = False,
     predictor: PredictorOpt = None,
     predict_every: PredictEveryOpt = 1,
+    drivers: DriversOpt = DEFAULT_DRIVERS,
 ) -> None:
     """Simulate a network at 20 Hz and record it.
 
@@ -232,7 +242,7 @@ def run_command(
     """
     opts = RunOptions(
         net, hazards, targets, first_event_id, no_hazard_timeout, duration, seed, scale,
-        overwrite, routes, backend, gui, predictor, predict_every,
+        overwrite, routes, backend, gui, predictor, predict_every, drivers,
     )  # fmt: skip
     _execute(opts, out, None)
 
@@ -259,6 +269,7 @@ def record_command(
     gui: GuiOpt = False,
     predictor: PredictorOpt = None,
     predict_every: PredictEveryOpt = 1,
+    drivers: DriversOpt = DEFAULT_DRIVERS,
 ) -> None:
     """`cosim run`, and everything logged to a Rerun recording (replay: `cosim view FILE`).
 
@@ -268,7 +279,7 @@ def record_command(
     """
     opts = RunOptions(
         net, hazards, targets, first_event_id, no_hazard_timeout, duration, seed, scale,
-        overwrite, routes, backend, gui, predictor, predict_every,
+        overwrite, routes, backend, gui, predictor, predict_every, drivers,
     )  # fmt: skip
     spec = _resolve_net(net, routes)
     rrd = out if out is not None else Path("runs") / f"{spec.name}-seed{seed}.rrd"
@@ -333,6 +344,8 @@ def _execute(opts: RunOptions, out: Path | None, rrd: Path | None) -> None:
     """`cosim run` with `opts` into the folder `out`, and a Rerun recording if `rrd`."""
     if opts.backend not in ("libsumo", "traci"):
         fail(f"unknown backend {opts.backend!r}: use libsumo or traci", code=2)
+    if opts.drivers not in POPULATIONS:
+        fail(f"unknown --drivers {opts.drivers!r}: use {' or '.join(POPULATIONS)}", code=2)
     spec = _resolve_net(opts.net, opts.routes)
     choice = None
     # `--predictor none` (dataset shards) needs no predictor: cosim.live, which imports torch
@@ -473,6 +486,7 @@ def _run_hazards(
         max_time=opts.duration or 0.0,
         hazard=replace(HazardParams(), no_hazard_timeout=opts.no_hazard_timeout),
         first_event_id=opts.first_event_id,
+        drivers=opts.drivers,
         seed=opts.seed,
         scale=opts.scale,
         backend="traci" if opts.gui else opts.backend,  # type: ignore[arg-type]
@@ -553,6 +567,12 @@ def dataset_command(
         str | None,
         typer.Option(help="With ray: the cluster [default: RAY_ADDRESS, else a local instance]."),
     ] = None,
+    drivers: Annotated[
+        str,
+        typer.Option(
+            help="The driver population of every shard: v2, or v1 (the shipped dataset's)."
+        ),
+    ] = DEFAULT_DRIVERS,
 ) -> None:
     """Generate a dataset: hazard runs in parallel processes, one shard each, a manifest.
 
@@ -564,6 +584,8 @@ def dataset_command(
 
     if backend not in BACKENDS:
         fail(f"unknown backend {backend!r}: use {' or '.join(BACKENDS)}", 2)
+    if drivers not in POPULATIONS:
+        fail(f"unknown --drivers {drivers!r}: use {' or '.join(POPULATIONS)}", 2)
 
     names = [n.strip() for n in nets.split(",") if n.strip()]
     for name in names:
@@ -590,7 +612,7 @@ def dataset_command(
         try:
             manifest = build(
                 out, names, events, workers, seed, events_per_shard, holdout_net, progress,
-                targets, notice, backend, address,
+                targets, notice, backend, address, drivers,
             )  # fmt: skip
         except RuntimeError as err:
             fail(str(err))

@@ -25,13 +25,19 @@ dataset folder on a file system all nodes share (the shards are written where `o
 Manifest (`DATASET_VERSION` 1):
 
     {"version": 1, "nets": [...], "events": N, "seed": S, "holdout_net": null | name,
+     "drivers": "v2",
      "shards": [{"path": "shard_0003", "net": ..., "seed": ..., "first_event_id": ...,
-                 "events": K, "files": {"events.parquet": sha256, ...}}],
+                 "events": K, "targets": T, "drivers": "v2",
+                 "files": {"events.parquet": sha256, ...}}],
      "split": {"train": [ids], "val": [...], "test": [...], "holdout": [...]}}
 
 The split is by event id: sha256 of the id decides (80 % train, 10 % val, 10 % test), so it does
 not depend on shard boundaries; with `holdout_net` every event of that network goes to
 `holdout` and none to training.
+
+`drivers` is the driver population of every shard (`cosim.drivers.POPULATIONS`); a manifest or
+a shard's `run.json` without it is from before populations had names, made by `v1`. A build
+refuses to finish a folder whose complete shards were made by another population.
 """
 
 from __future__ import annotations
@@ -56,6 +62,7 @@ from typing import Any
 
 import pyarrow.parquet as pq
 
+from cosim.drivers import DEFAULT_DRIVERS, population
 from cosim.schema import write_text_atomic
 
 DATASET_VERSION = 1
@@ -81,6 +88,7 @@ class Shard:
     seed: int
     events: int
     targets: int = 8
+    drivers: str = DEFAULT_DRIVERS
 
     @property
     def path(self) -> str:
@@ -93,11 +101,19 @@ class Shard:
         return self.index * EVENT_ID_STRIDE
 
 
-def plan(nets: list[str], events: int, seed: int, per_shard: int, targets: int = 8) -> list[Shard]:
+def plan(
+    nets: list[str],
+    events: int,
+    seed: int,
+    per_shard: int,
+    targets: int = 8,
+    drivers: str = DEFAULT_DRIVERS,
+) -> list[Shard]:
     """Shards of at most `per_shard` events, networks taken in turn, seeds derived from `seed`.
 
     Each run drives `targets` target vehicles: more targets, more events per simulated second
-    (docs/benchmarks.md), at no cost to the events themselves, which are per target.
+    (docs/benchmarks.md), at no cost to the events themselves, which are per target; its
+    drivers are drawn from the population `drivers`.
     """
     shards = []
     left = events
@@ -106,7 +122,12 @@ def plan(nets: list[str], events: int, seed: int, per_shard: int, targets: int =
         n = min(per_shard, left)
         shards.append(
             Shard(
-                index=i, net=nets[i % len(nets)], seed=seed * 10_000 + i, events=n, targets=targets
+                index=i,
+                net=nets[i % len(nets)],
+                seed=seed * 10_000 + i,
+                events=n,
+                targets=targets,
+                drivers=drivers,
             )
         )
         left -= n
@@ -156,6 +177,13 @@ def shard_problem(folder: Path) -> str | None:
     if wrong:
         return f"{', '.join(wrong)} no longer match {CHECKSUMS}"
     return None
+
+
+def shard_drivers(folder: Path) -> str:
+    """The driver population a complete shard was made by (`v1` if its run.json names none)."""
+    doc = json.loads((folder / "run.json").read_text())
+    drivers = doc["config"].get("drivers", "v1")
+    return str(drivers)
 
 
 def shard_complete(folder: Path) -> bool:
@@ -227,7 +255,7 @@ def run_shard(
     cmd = [
         sys.executable, "-m", "cosim", "run", "--net", shard.net, "--hazards", str(shard.events),
         "--seed", str(shard.seed), "--targets", str(shard.targets),
-        "--first-event-id", str(shard.first_event_id),
+        "--first-event-id", str(shard.first_event_id), "--drivers", shard.drivers,
         "--backend", backend, "--out", str(tmp),
         "--predictor", "none",  # a dataset needs no predictions, and runs faster without
     ]  # fmt: skip
@@ -381,29 +409,39 @@ def build(
     notice: NoticeFn | None = None,
     backend: str = "local",
     address: str | None = None,
+    drivers: str = DEFAULT_DRIVERS,
 ) -> dict[str, object]:
     """Make (or finish) the dataset in `out` and return its manifest.
 
     `workers`, `backend` and `address` choose where the shards run (`shard_executor`); the
-    dataset does not depend on them.
+    dataset does not depend on them. `drivers` is the driver population of every shard.
 
     Raises:
-        ValueError: `holdout_net` is not among `nets`.
-        DatasetError: a shard's run failed, or another build holds the folder.
+        ValueError: `holdout_net` is not among `nets`; an unknown `drivers`.
+        DatasetError: a shard's run failed, another build holds the folder, or its complete
+            shards were made by another driver population.
     """
     if holdout_net is not None and holdout_net not in nets:
         raise ValueError(f"--holdout-net {holdout_net} is not among --nets {','.join(nets)}")
+    population(drivers)  # an unknown name fails here, not in every shard
     out = out.resolve()  # Ray workers need not share this process's working directory
     out.mkdir(parents=True, exist_ok=True)
     with _locked(out):
         _remove_leftovers(out)
-        shards = plan(nets, events, seed, per_shard, targets)
+        shards = plan(nets, events, seed, per_shard, targets, drivers)
         todo = []
         for s in shards:
             folder = out / s.path
             _adopt_unchecksummed(folder, notice)
             problem = shard_problem(folder) if folder.exists() else "absent"
             if problem is None:
+                made_by = shard_drivers(folder)
+                if made_by != drivers:
+                    # Never mix populations in one dataset, nor replace another's shards.
+                    raise DatasetError(
+                        f"{folder}: made with --drivers {made_by}, not {drivers}; finish this "
+                        f"dataset with --drivers {made_by}, or build into another folder"
+                    )
                 continue
             todo.append(s)
             if folder.exists():
@@ -427,7 +465,7 @@ def build(
                     done_events += shard.events
             if progress is not None:
                 progress(done_events, 0)
-        manifest = make_manifest(out, shards, nets, events, seed, holdout_net)
+        manifest = make_manifest(out, shards, nets, events, seed, holdout_net, drivers)
         manifest["wall_time"] = time.perf_counter() - t0
         write_text_atomic(out / "manifest.json", json.dumps(manifest, indent=1) + "\n")
     return manifest
@@ -440,6 +478,7 @@ def make_manifest(
     events: int,
     seed: int,
     holdout_net: str | None,
+    drivers: str = DEFAULT_DRIVERS,
 ) -> dict[str, object]:
     """Checksums of every shard file (its verified `checksums.json`) and every event's split."""
     split: dict[str, list[int]] = {"train": [], "val": [], "test": [], "holdout": []}
@@ -463,6 +502,7 @@ def make_manifest(
         "events": events,
         "seed": seed,
         "holdout_net": holdout_net,
+        "drivers": drivers,
         "shards": entries,
         "split": {k: sorted(v) for k, v in split.items()},
     }

@@ -10,7 +10,7 @@ target collides follows from this physics and the hazard's, never from a coin to
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -38,6 +38,10 @@ class DriverProfile:
         steer_rate: maximum steering-angle rate (rad/s).
         switch_delay: seconds between the first and the second action of a combined manoeuvre.
         maneuver_mix: probabilities of `MANEUVERS`, summing to 1.
+        grip_to_steer: while steering, ease off the brake so that the swerve keeps the
+            lateral acceleration it wants (the friction circle shared in favour of the swerve,
+            as a driver who decides to steer round does); False: braking keeps whatever
+            friction it uses and steering gets the rest.
     """
 
     name: str
@@ -50,13 +54,14 @@ class DriverProfile:
     steer_rate: float
     switch_delay: float
     maneuver_mix: tuple[float, float, float, float]
+    grip_to_steer: bool = False
 
     def __post_init__(self) -> None:
         if abs(sum(self.maneuver_mix) - 1.0) > 1e-9 or min(self.maneuver_mix) < 0:
             raise ValueError(f"profile {self.name}: maneuver_mix must be probabilities")
 
 
-PROFILES: tuple[DriverProfile, ...] = (
+PROFILES_V1: tuple[DriverProfile, ...] = (
     # Manoeuvre mixes are (braking only, steering only, braking then steering, steering then
     # braking); the population averages near the paper's Table II (5 / 34 / 41 / 20 %).
     # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
@@ -81,9 +86,70 @@ PROFILES: tuple[DriverProfile, ...] = (
     DriverProfile("novice", 1.25, 0.35, 5.5, 1.5, 18.0, 3.0, 0.5, 0.9, (0.05, 0.35, 0.40, 0.20)),
     DriverProfile("sleepy", 2.60, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.8, (0.05, 0.35, 0.40, 0.20)),
 )
-"""The synthetic driver population; each target draws one per event (seeded)."""
+"""The first synthetic driver population (`--drivers v1`), which made the shipped 5,000-event
+dataset and checkpoints: its realised mix is far from the paper's (docs/events.md, The mix)."""
 
-PROFILE_BY_NAME = {p.name: p for p in PROFILES}
+
+PROFILES_V2: tuple[DriverProfile, ...] = tuple(
+    replace(p, grip_to_steer=True)
+    for p in (
+        # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
+        DriverProfile(
+            "attentive", 0.65, 0.20, 8.0, 0.8, 40.0, 5.5, 0.8, 0.40, (0.04, 0.30, 0.46, 0.20)
+        ),
+        DriverProfile(
+            "average", 0.85, 0.25, 6.5, 1.0, 30.0, 5.0, 0.7, 0.45, (0.04, 0.34, 0.42, 0.20)
+        ),
+        DriverProfile(
+            "cautious", 0.95, 0.25, 6.0, 0.8, 25.0, 4.0, 0.6, 0.55, (0.08, 0.22, 0.52, 0.18)
+        ),
+        DriverProfile(
+            "swerver", 0.75, 0.25, 5.5, 1.0, 30.0, 6.5, 0.9, 0.35, (0.02, 0.50, 0.22, 0.26)
+        ),
+        DriverProfile("late", 1.30, 0.25, 7.0, 1.0, 30.0, 5.0, 0.7, 0.45, (0.04, 0.34, 0.42, 0.20)),
+        DriverProfile(
+            "distracted", 1.50, 0.30, 6.5, 1.2, 25.0, 4.5, 0.7, 0.50, (0.04, 0.32, 0.44, 0.20)
+        ),
+        DriverProfile(
+            "weak_braker", 0.95, 0.25, 4.5, 0.8, 18.0, 4.5, 0.6, 0.50, (0.04, 0.36, 0.42, 0.18)
+        ),
+        DriverProfile(
+            "professional", 0.55, 0.15, 8.5, 0.5, 45.0, 7.0, 1.0, 0.30, (0.02, 0.32, 0.44, 0.22)
+        ),
+        DriverProfile(
+            "elderly", 1.20, 0.30, 5.5, 1.0, 20.0, 3.5, 0.5, 0.65, (0.08, 0.26, 0.50, 0.16)
+        ),
+        DriverProfile(
+            "aggressive", 0.80, 0.25, 7.5, 1.0, 40.0, 7.0, 1.0, 0.30, (0.02, 0.44, 0.30, 0.24)
+        ),
+        DriverProfile(
+            "novice", 1.05, 0.30, 6.0, 1.5, 25.0, 4.5, 0.6, 0.60, (0.04, 0.34, 0.42, 0.20)
+        ),
+        DriverProfile(
+            "tired", 1.60, 0.30, 6.5, 1.2, 25.0, 4.5, 0.6, 0.55, (0.04, 0.34, 0.42, 0.20)
+        ),
+    )
+)
+"""The tuned population (`--drivers v2`, the default). Against v1 (docs/events.md, Drivers):
+reaction medians 0.55 to 1.6 s (v1: up to 2.6 s); emergency swerves at 3.5 to 7 m/s^2 of
+lateral acceleration (v1: 2 to 6), quicker steering and a shorter switch between the two
+actions; and `grip_to_steer`: a driver who steers while braking eases off the brake."""
+
+POPULATIONS: dict[str, tuple[DriverProfile, ...]] = {"v1": PROFILES_V1, "v2": PROFILES_V2}
+"""The driver populations by the name `--drivers` takes."""
+DEFAULT_DRIVERS = "v2"
+"""The population of a run unless told otherwise."""
+
+
+def population(name: str) -> tuple[DriverProfile, ...]:
+    """The profiles of the driver population `name` (`POPULATIONS`).
+
+    Raises:
+        ValueError: no population has that name.
+    """
+    if name not in POPULATIONS:
+        raise ValueError(f"unknown driver population {name!r}: use {' or '.join(POPULATIONS)}")
+    return POPULATIONS[name]
 
 
 @dataclass(frozen=True)
@@ -187,15 +253,9 @@ class EvasiveDriver:
         steering = t >= self.plan.steer_start
         if not self.stopped and self.first_action is None and (braking or steering):
             self.first_action = round(t, 10)
-        if self.stopped:
-            want, jerk = -friction, 200.0
-        else:
-            want, jerk = (-self.plan.brake_decel if braking else 0.0), self.profile.brake_jerk
-        accel = clip(want, s.accel - jerk * dt, s.accel + jerk * dt)
-        accel = max(accel, -friction)
-        if self.stopped:
-            steer_want = 0.0
-        else:
+        v = max(s.speed, 0.1)
+        kappa = 0.0
+        if not self.stopped:
             # Lateral: pure pursuit on the lane path, at the held offset, then shifted.
             offset = self.plan.steer_side * self.lane_width if steering else self.hold_offset
             s_now, _, _ = self.path.project(s.x, s.y)
@@ -204,8 +264,20 @@ class EvasiveDriver:
             alpha = math.atan2(gy - s.y, gx - s.x) - s.heading
             alpha = math.atan2(math.sin(alpha), math.cos(alpha))
             kappa = 2.0 * math.sin(alpha) / look
+        if self.stopped:
+            want, jerk = -friction, 200.0
+        else:
+            want, jerk = (-self.plan.brake_decel if braking else 0.0), self.profile.brake_jerk
+            if steering and self.profile.grip_to_steer:
+                # The swerve's lateral acceleration first; the brake gets what friction is left.
+                lat_want = min(abs(kappa) * v**2, self.profile.lat_accel)
+                want = max(want, -math.sqrt(max(friction**2 - lat_want**2, 0.0)))
+        accel = clip(want, s.accel - jerk * dt, s.accel + jerk * dt)
+        accel = max(accel, -friction)
+        if self.stopped:
+            steer_want = 0.0
+        else:
             lat_cap = min(self.profile.lat_accel, math.sqrt(max(friction**2 - accel**2, 0.0)))
-            v = max(s.speed, 0.1)
             kappa = clip(kappa, -lat_cap / v**2, lat_cap / v**2)
             steer_want = clip(math.atan(kappa * self.wheelbase), -0.5, 0.5)
         step_d = self.profile.steer_rate * dt

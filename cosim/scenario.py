@@ -21,12 +21,13 @@ import pyarrow as pa
 
 import risk
 from cosim.drivers import (
-    PROFILES,
+    DEFAULT_DRIVERS,
     BicycleState,
     DriverProfile,
     EvasiveDriver,
     ReactionPlan,
     draw_plan,
+    population,
 )
 from cosim.events import (
     COLLISION_BINS,
@@ -97,7 +98,10 @@ class HazardRunConfig(RunConfig):
         record_trajectories: also write the continuous `trajectories.parquet`.
         first_event_id: event ids count up from here (unique ids across a dataset's shards).
         hazard: the hazard knobs.
-        profiles: the driver population each event draws its driver from.
+        drivers: the driver population (`cosim.drivers.POPULATIONS`) each event draws its
+            driver from.
+        profiles: the profiles drawn from; empty: those of `drivers` (filled in on creation,
+            so `run.json` lists them). Staged scenarios give their own.
         target_ids: use exactly these vehicles as targets (staged scenarios) instead of
             choosing `targets` vehicles spread over the main road.
     """
@@ -108,8 +112,15 @@ class HazardRunConfig(RunConfig):
     record_trajectories: bool = False
     first_event_id: int = 0
     hazard: HazardParams = field(default_factory=HazardParams)
-    profiles: tuple[DriverProfile, ...] = PROFILES
+    drivers: str = DEFAULT_DRIVERS
+    profiles: tuple[DriverProfile, ...] = ()
     target_ids: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        # Raises ValueError for an unknown population, whether or not profiles are given.
+        default = population(self.drivers)
+        if not self.profiles:
+            self.profiles = default
 
 
 @dataclass

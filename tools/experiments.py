@@ -338,6 +338,8 @@ def dataset_section(data: Path) -> str:
         "--nets", ",".join(m["nets"]), "--seed", str(m["seed"]),
         "--events-per-shard", str(max(int(sh["events"]) for sh in shards)),
         "--targets", str(shards[0].get("targets", 8)),
+        # A manifest from before driver populations had names was made by v1.
+        "--drivers", str(m.get("drivers", "v1")),
     ]  # fmt: skip
     if m.get("holdout_net"):
         command += ["--holdout-net", m["holdout_net"]]

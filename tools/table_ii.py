@@ -4,7 +4,7 @@ Runs `cosim run --hazards N` on each network (one process each, in parallel up t
 or reads the shards of a dataset made by `cosim dataset` (`--data`), sums the run summaries per
 network and writes docs/table_ii.md with the shares beside the paper's.
 
-    python -m tools.table_ii [--hazards 100] [--nets ring_merge,highway_merge,...] [--workers 2]
+    python -m tools.table_ii [--hazards 100] [--nets ring_merge,...] [--workers 2] [--drivers v2]
     python -m tools.table_ii --data runs/ds5k
 
 The paper's conflict mix holds "where the net has an on-ramp" (the issue's wording): its `all`
@@ -21,6 +21,7 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from cosim.drivers import DEFAULT_DRIVERS, POPULATIONS
 from cosim.events import COLLISION_BINS
 from cosim.hazards import CONFLICT_TYPES
 from cosim.nets import bundled_names
@@ -41,16 +42,21 @@ PAPER = {
 """The paper's Table II shares (%), 1879 events."""
 
 
-def run_one(net: str, hazards: int, seed: int, out: Path) -> dict[str, object]:
+def run_one(net: str, hazards: int, seed: int, drivers: str, out: Path) -> dict[str, object]:
     cmd = [
         sys.executable, "-m", "cosim", "run", "--net", net, "--hazards", str(hazards),
-        "--seed", str(seed), "--predictor", "none", "--out", str(out),
+        "--seed", str(seed), "--drivers", drivers, "--predictor", "none", "--out", str(out),
     ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise SystemExit(f"{net}: cosim run failed:\n{proc.stderr[-2000:]}")
     summary: dict[str, object] = json.loads((out / "run.json").read_text())["summary"]
     return summary
+
+
+def dataset_drivers(data: Path) -> str:
+    """The driver population of a dataset (`v1` for a manifest from before it was recorded)."""
+    return str(json.loads((data / "manifest.json").read_text()).get("drivers", "v1"))
 
 
 def from_dataset(data: Path) -> dict[str, dict[str, object]]:
@@ -79,24 +85,32 @@ def main() -> None:
     parser.add_argument("--nets", default=",".join(bundled_names()))
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--drivers", default=DEFAULT_DRIVERS, choices=sorted(POPULATIONS))
     parser.add_argument("--data", type=Path, help="a dataset folder instead of new runs")
     args = parser.parse_args()
     if args.data:
         summaries = from_dataset(args.data)
         nets = sorted(summaries)
         command = f"python -m tools.table_ii --data {args.data}"
-        source = f"the {sum(int(s['events']) for s in summaries.values())} events of the dataset"  # type: ignore[call-overload]
+        events = sum(int(s["events"]) for s in summaries.values())  # type: ignore[call-overload]
+        source = f"the {events} events of the dataset, drivers {dataset_drivers(args.data)}"
     else:
         nets = args.nets.split(",")
         tmp = Path(tempfile.mkdtemp(prefix="table_ii_"))
         with ThreadPoolExecutor(args.workers) as pool:
-            futures = {n: pool.submit(run_one, n, args.hazards, args.seed, tmp / n) for n in nets}
+            futures = {
+                n: pool.submit(run_one, n, args.hazards, args.seed, args.drivers, tmp / n)
+                for n in nets
+            }
             summaries = {n: f.result() for n, f in futures.items()}
         command = (
             f"python -m tools.table_ii --hazards {args.hazards} --nets {args.nets} "
-            f"--seed {args.seed}"
+            f"--seed {args.seed} --drivers {args.drivers}"
         )
-        source = f"one `cosim run --hazards {args.hazards} --seed {args.seed}` per network"
+        source = (
+            f"one `cosim run --hazards {args.hazards} --seed {args.seed} --drivers "
+            f"{args.drivers}` per network"
+        )
     ramp_nets = [n for n in nets if summaries[n].get("merges_possible")]
     keys = {
         "conflict": ("by_conflict", CONFLICT_TYPES),
