@@ -95,45 +95,47 @@ PROFILES_V2: tuple[DriverProfile, ...] = tuple(
     for p in (
         # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
         DriverProfile(
-            "attentive", 0.65, 0.20, 8.0, 0.8, 40.0, 5.5, 0.8, 0.40, (0.04, 0.30, 0.46, 0.20)
+            "attentive", 0.65, 0.20, 8.0, 0.8, 40.0, 5.5, 0.8, 0.40, (0.02, 0.30, 0.50, 0.18)
         ),
         DriverProfile(
-            "average", 0.85, 0.25, 6.5, 1.0, 30.0, 5.0, 0.7, 0.45, (0.04, 0.34, 0.42, 0.20)
+            "average", 0.85, 0.25, 6.5, 1.0, 30.0, 5.0, 0.7, 0.45, (0.02, 0.34, 0.46, 0.18)
         ),
         DriverProfile(
-            "cautious", 0.95, 0.25, 6.0, 0.8, 25.0, 4.0, 0.6, 0.55, (0.08, 0.22, 0.52, 0.18)
+            "cautious", 0.95, 0.25, 6.0, 0.8, 25.0, 4.0, 0.6, 0.55, (0.05, 0.22, 0.57, 0.16)
         ),
         DriverProfile(
-            "swerver", 0.75, 0.25, 5.5, 1.0, 30.0, 6.5, 0.9, 0.35, (0.02, 0.50, 0.22, 0.26)
+            "swerver", 0.75, 0.25, 5.5, 1.0, 30.0, 6.5, 0.9, 0.35, (0.02, 0.50, 0.24, 0.24)
         ),
-        DriverProfile("late", 1.30, 0.25, 7.0, 1.0, 30.0, 5.0, 0.7, 0.45, (0.04, 0.34, 0.42, 0.20)),
+        DriverProfile("late", 1.15, 0.25, 7.0, 1.0, 30.0, 5.0, 0.7, 0.45, (0.02, 0.34, 0.46, 0.18)),
         DriverProfile(
-            "distracted", 1.50, 0.30, 6.5, 1.2, 25.0, 4.5, 0.7, 0.50, (0.04, 0.32, 0.44, 0.20)
-        ),
-        DriverProfile(
-            "weak_braker", 0.95, 0.25, 4.5, 0.8, 18.0, 4.5, 0.6, 0.50, (0.04, 0.36, 0.42, 0.18)
+            "distracted", 1.25, 0.25, 6.5, 1.2, 25.0, 4.5, 0.7, 0.50, (0.02, 0.32, 0.48, 0.18)
         ),
         DriverProfile(
-            "professional", 0.55, 0.15, 8.5, 0.5, 45.0, 7.0, 1.0, 0.30, (0.02, 0.32, 0.44, 0.22)
+            "weak_braker", 0.95, 0.25, 4.5, 0.8, 18.0, 4.5, 0.6, 0.50, (0.02, 0.36, 0.46, 0.16)
         ),
         DriverProfile(
-            "elderly", 1.20, 0.30, 5.5, 1.0, 20.0, 3.5, 0.5, 0.65, (0.08, 0.26, 0.50, 0.16)
+            "professional", 0.55, 0.15, 8.5, 0.5, 45.0, 7.0, 1.0, 0.30, (0.02, 0.32, 0.46, 0.20)
         ),
         DriverProfile(
-            "aggressive", 0.80, 0.25, 7.5, 1.0, 40.0, 7.0, 1.0, 0.30, (0.02, 0.44, 0.30, 0.24)
+            "elderly", 1.10, 0.25, 5.5, 1.0, 20.0, 3.5, 0.5, 0.65, (0.05, 0.26, 0.55, 0.14)
         ),
         DriverProfile(
-            "novice", 1.05, 0.30, 6.0, 1.5, 25.0, 4.5, 0.6, 0.60, (0.04, 0.34, 0.42, 0.20)
+            "aggressive", 0.80, 0.25, 7.5, 1.0, 40.0, 7.0, 1.0, 0.30, (0.02, 0.44, 0.32, 0.22)
         ),
         DriverProfile(
-            "tired", 1.60, 0.30, 6.5, 1.2, 25.0, 4.5, 0.6, 0.55, (0.04, 0.34, 0.42, 0.20)
+            "novice", 1.05, 0.30, 6.0, 1.5, 25.0, 4.5, 0.6, 0.60, (0.02, 0.34, 0.46, 0.18)
+        ),
+        DriverProfile(
+            "tired", 1.30, 0.25, 6.5, 1.2, 25.0, 4.5, 0.6, 0.55, (0.02, 0.34, 0.46, 0.18)
         ),
     )
 )
 """The tuned population (`--drivers v2`, the default). Against v1 (docs/events.md, Drivers):
-reaction medians 0.55 to 1.6 s (v1: up to 2.6 s); emergency swerves at 3.5 to 7 m/s^2 of
-lateral acceleration (v1: 2 to 6), quicker steering and a shorter switch between the two
-actions; and `grip_to_steer`: a driver who steers while braking eases off the brake."""
+reaction medians 0.55 to 1.3 s (v1: up to 2.6 s; no driver slower than a primed volunteer
+reacting to an unexpected event); emergency swerves at 3.5 to 7 m/s^2 of lateral acceleration
+(v1: 2 to 6), quicker steering and a shorter switch between the two actions; braking only
+planned in 2 to 5 % of events (slow targets end up braking only anyway); and
+`grip_to_steer`: a driver who steers while braking eases off the brake."""
 
 POPULATIONS: dict[str, tuple[DriverProfile, ...]] = {"v1": PROFILES_V1, "v2": PROFILES_V2}
 """The driver populations by the name `--drivers` takes."""
