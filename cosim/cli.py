@@ -547,7 +547,7 @@ def dataset_command(
     events: Annotated[int, typer.Option(help="Events in the whole dataset.", min=1)],
     nets: Annotated[
         str, typer.Option(help="Comma-separated bundled networks, taken in turn per shard.")
-    ] = "ring_merge,highway_merge,curved_road,urban_intersection",
+    ] = ",".join(netlib.DATASET_NETS),
     workers: Annotated[
         int | None,
         typer.Option(help="Shards at once [local: 2; ray: the cluster's CPUs].", min=1),

@@ -46,6 +46,11 @@ class NetSpec:
     meta: dict[str, object] = field(default_factory=dict, compare=False)
 
 
+DATASET_NETS = ("ring_merge", "highway_merge", "curved_road", "urban_intersection")
+"""The networks `cosim dataset` (and `tools.table_ii`) use unless told otherwise: the shipped
+models were trained on them. `rural_merge` is kept out, the network held out from training."""
+
+
 def bundled_names() -> list[str]:
     """Names of the bundled networks, sorted."""
     if not NETS_DIR.is_dir():

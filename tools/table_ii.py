@@ -24,7 +24,7 @@ from pathlib import Path
 from cosim.drivers import DEFAULT_DRIVERS, POPULATIONS
 from cosim.events import COLLISION_BINS
 from cosim.hazards import CONFLICT_TYPES
-from cosim.nets import bundled_names
+from cosim.nets import DATASET_NETS
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "table_ii.md"
 
@@ -82,7 +82,7 @@ def from_dataset(data: Path) -> dict[str, dict[str, object]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hazards", type=int, default=100, help="events per network")
-    parser.add_argument("--nets", default=",".join(bundled_names()))
+    parser.add_argument("--nets", default=",".join(DATASET_NETS))
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--drivers", default=DEFAULT_DRIVERS, choices=sorted(POPULATIONS))
