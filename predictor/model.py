@@ -84,21 +84,15 @@ class RiskAwarePredictor(nn.Module):
         """Forward and loss in one call."""
         return self.loss_from(self(batch), batch)
 
-    def final_layer(
-        self,
-        agents: torch.Tensor,
-        agents_valid: torch.Tensor,
-        risk: torch.Tensor,
-        map: torch.Tensor,
-        map_valid: torch.Tensor,
-    ) -> tuple[torch.Tensor, ...]:
-        """The last decoder layer's predictions from the scene tensors (`SCENE_FIELDS`).
+    def final_layer(self, *scene: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The last decoder layer's predictions from the scene tensors.
 
+        `scene` is a batch's `SCENE_FIELDS` in that order (`SceneEncoder.encode`'s arguments).
         Only that layer's heads run. Returns its trajectories `(B, Q, Tf, 7)`, logits
         `(B, Q)` and, with APR, risk `(B, Q, Tf, 3)` (`LayerPrediction`'s fields), as a
         tuple of tensors: what `torch.jit.trace` can record.
         """
-        encoding = self.encoder.encode(agents, agents_valid, risk, map, map_valid)
+        encoding = self.encoder.encode(*scene)
         final = self.decoder(encoding, every_layer=False)[-1]
         if final.risk is None:
             return final.trajectories, final.logits

@@ -275,6 +275,19 @@ RAMP_LENGTH = 350.0
 RAMP_SPEED = 22.22
 """Ramp speed limit (m/s, 80 km/h)."""
 
+
+def ramp_type(width: float) -> dict[str, str]:
+    """The edge type of a one-lane ramp (on or off), lane width `width` (m), on every net."""
+    return {
+        "id": "ramp",
+        "priority": "10",
+        "numLanes": "1",
+        "speed": f"{RAMP_SPEED}",
+        "width": f"{width}",
+        "oneway": "true",
+    }
+
+
 RING_CIRCULATING = 50
 """Vehicles that circulate on the ring for the whole run (at scale 1)."""
 
@@ -322,14 +335,7 @@ def ring_merge() -> Net:
                 "width": f"{w}",
                 "oneway": "true",
             },
-            {
-                "id": "ramp",
-                "priority": "10",
-                "numLanes": "1",
-                "speed": f"{RAMP_SPEED}",
-                "width": f"{w}",
-                "oneway": "true",
-            },
+            ramp_type(w),
         ],
         netconvert_options=COMMON_NETCONVERT_OPTIONS,
     )
@@ -468,14 +474,7 @@ def highway_merge() -> Net:
                 "width": f"{w}",
                 "oneway": "true",
             },
-            {
-                "id": "ramp",
-                "priority": "10",
-                "numLanes": "1",
-                "speed": f"{RAMP_SPEED}",
-                "width": f"{w}",
-                "oneway": "true",
-            },
+            ramp_type(w),
         ],
         netconvert_options=COMMON_NETCONVERT_OPTIONS,
     )
@@ -788,14 +787,7 @@ def rural_merge() -> Net:
                 "width": f"{w}",
                 "oneway": "true",
             },
-            {
-                "id": "ramp",
-                "priority": "10",
-                "numLanes": "1",
-                "speed": f"{RAMP_SPEED}",
-                "width": f"{w}",
-                "oneway": "true",
-            },
+            ramp_type(w),
         ],
         netconvert_options=COMMON_NETCONVERT_OPTIONS,
     )
