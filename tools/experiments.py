@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import statistics
 import subprocess
 import sys
 import time
@@ -59,12 +60,14 @@ class Experiment:
         model: `cosim train --model` (or `cv`, `ca`).
         title: its row in the tables.
         overrides: `cosim train --set` fields.
+        seed_offset: trained with `--seed` plus this (another draw of the same recipe).
     """
 
     name: str
     model: str
     title: str
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    seed_offset: int = 0
 
     @property
     def learned(self) -> bool:
@@ -93,10 +96,16 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment("wrisk1", "risk_aware", "1", {"risk_loss_weight": 1.0}),
     Experiment("wrisk0.1", "risk_aware", "0.1", {"risk_loss_weight": 0.1}),
     Experiment("wrisk0.03", "risk_aware", "0.03", {"risk_loss_weight": 0.03}),
+    # The spread between two trainings of one recipe that differ only in the seed: how large
+    # a difference between two rows above has to be before it says anything.
+    Experiment("risk_aware_seed1", "risk_aware", "Ours-3rq, seed + 1", seed_offset=1),
+    Experiment("mtr_seed1", "mtr", "MTR, seed + 1", seed_offset=1),
 )
 BY_NAME = {e.name: e for e in EXPERIMENTS}
 MAIN = ("cv", "ca", "lstm", "gru", "mtr", "risk_aware", "risk_aware_4rq")
 """The models of Tables III and IV, also evaluated on the held-out network."""
+SEED_PAIRS = (("risk_aware", "risk_aware_seed1"), ("mtr", "mtr_seed1"))
+"""(first, second) trainings of one recipe with two seeds."""
 
 TABLE_ROWS: Mapping[str, tuple[str, list[tuple[str, str]]]] = {
     "v": (
@@ -175,7 +184,7 @@ def train_command(s: Settings, e: Experiment) -> list[str]:
     args = [
         "train", "--data", str(s.data), "--out", str(train_dir(s, e)), "--model", e.model,
         "--config", s.config, "--epochs", str(s.epochs), "--lr", f"{s.lr:g}",
-        "--batch-size", str(s.batch_size), "--seed", str(s.seed), "--resume",
+        "--batch-size", str(s.batch_size), "--seed", str(s.seed + e.seed_offset), "--resume",
     ]  # fmt: skip
     if s.before_onset:
         args += ["--before-onset", s.before_onset]
@@ -280,6 +289,25 @@ def relative_changes(
         return []
     pairs = zip(table.columns, table.rows[0][1], table.rows[1][1], strict=True)
     return [(c, a, b) for c, a, b in pairs if a is not None and b is not None]
+
+
+def seed_spread(doc: Mapping[str, Any], first: str, second: str) -> str:
+    """The generated reading of two seeds of one recipe: how far apart their metrics are.
+
+    Per table, the median and the largest |second - first| / |first| over its metrics (%).
+    """
+    parts = []
+    for name, columns in (("classical (Table III)", TABLE_III), ("tailored (Table IV)", TABLE_IV)):
+        pairs = [(c, a, b) for c, a, b in relative_changes(doc, second, first, columns) if b]
+        if not pairs:
+            return ""
+        changes = [abs(a - b) / abs(b) for _, a, b in pairs]
+        worst = max(range(len(pairs)), key=changes.__getitem__)
+        parts.append(
+            f"{name} median {100 * statistics.median(changes):.1f} %, largest "
+            f"{100 * changes[worst]:.1f} % ({pairs[worst][0].group} {pairs[worst][0].name})"
+        )
+    return f"- {second} against {first}, per metric: " + "; ".join(parts) + "."
 
 
 def comparison(doc: Mapping[str, Any], ours: str, baseline: str) -> str:
@@ -431,6 +459,20 @@ def report(out: Path, path: Path, data: Path | None, command: str) -> str:
         title, rows = TABLE_ROWS[key]
         table = build_table(doc, columns, rows=rows, title=title)
         parts.append(_section(caption, table if len(table.rows) > 1 else Table(title, [], [])))
+    seeds = [pair for pair in SEED_PAIRS if all(n in doc["models"] for n in pair)]
+    rows = [(BY_NAME[n].title, n) for pair in seeds for n in pair]
+    parts.append("### Two seeds of one recipe\n")
+    if not seeds:
+        parts.append("Not run yet.\n")
+    else:
+        parts.append(
+            "The same training twice, with `--seed` and `--seed` + 1 (everything else equal): "
+            "how far apart two rows of the tables above must be before the difference is "
+            "more than the spread of training.\n"
+        )
+        for caption, columns in (("Table III", TABLE_III), ("Table IV", TABLE_IV)):
+            parts.append(f"{caption} columns:\n\n{markdown(build_table(doc, columns, rows))}")
+        parts.append("\n".join(seed_spread(doc, a, b) for a, b in seeds) + "\n")
     parts.append(
         _section(
             "Table VIII: modes by risk query level",

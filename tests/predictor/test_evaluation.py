@@ -229,11 +229,45 @@ def test_the_results_report_is_generated_from_the_metrics_files(
     assert "| Ours-3rq |" in text and "| MTR |" in text and "| CV |" in text
     assert "minADE (k = 6) of risk_aware against mtr: -50.0% on average" in text
     assert "Not run yet." in text  # Table VII: no weights trained
+    assert "### Two seeds of one recipe\n\nNot run yet." in text
     assert "held-out network" in text and "Not run" in text
     # The hand-written reading survives a regeneration; the tables follow the metrics.
     page.write_text(text.replace("Not written yet.", "Ours wins, narrowly."))
     again = report(tmp_path / "exp", page, None, "python -m tools.experiments report")
     assert again.split(READING_START)[1].split(READING_END)[0].strip() == "Ours wins, narrowly."
+
+
+def test_the_seed_spread_is_read_from_the_second_training(
+    written: tuple[Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    from tools.experiments import BY_NAME, Settings, report, train_command
+
+    # The second seed is the same recipe with --seed + 1, in its own folder.
+    s = Settings(Path("d"), tmp_path, "small", 8, 1e-3, 32, 5, "", None, None, "holdout", {})
+    command = train_command(s, BY_NAME["risk_aware_seed1"])
+    assert command[command.index("--seed") + 1] == "6"
+    assert command[command.index("--model") + 1] == "risk_aware"
+    assert command[command.index("--out") + 1] == str(tmp_path / "train" / "risk_aware_seed1")
+    _, doc = written
+    ours = doc["models"]["ours"]
+    # A second seed whose minADE is 10 % higher in every group, all else equal.
+    other = json.loads(json.dumps(ours))
+    for m in other["classical"]["k=6"].values():
+        if m["minADE"] is not None:
+            m["minADE"] *= 1.1
+    for label, entry in (("risk_aware", ours), ("risk_aware_seed1", other)):
+        folder = tmp_path / "exp" / "eval" / label
+        folder.mkdir(parents=True)
+        (folder / "metrics.json").write_text(json.dumps({**doc, "models": {label: entry}}))
+    text = report(tmp_path / "exp", tmp_path / "r.md", None, "report")
+    section = text.split("### Two seeds of one recipe")[1].split("### Table VIII")[0]
+    assert "| Ours-3rq |" in section and "| Ours-3rq, seed + 1 |" in section
+    # 4 of 16 classical metrics moved by 10 %: the median is 0, the largest 10 %.
+    assert (
+        "risk_aware_seed1 against risk_aware, per metric: classical (Table III) median "
+        "0.0 %, largest 10.0 % (" in section
+    )
+    assert "tailored (Table IV) median 0.0 %, largest 0.0 %" in section
 
 
 @pytest.mark.slow
