@@ -480,6 +480,23 @@ def report(out: Path, path: Path, data: Path | None, command: str) -> str:
             f"Levels: {risk_levels_note(doc, viii)}." if viii.rows else "",
         )
     )
+    # Which risk query the top-6 modes come from, for every N_risk of Table VI.
+    names = [label for _, label in TABLE_ROWS["vi"][1]]
+    counts = risk_query_table(doc, names)
+    keep = [j for j, c in enumerate(counts.columns) if c.group == "Modes"]
+    if len(keep) > 2:
+        counts = Table(
+            counts.title,
+            [counts.columns[j] for j in keep],
+            [(level, [values[j] for j in keep]) for level, values in counts.rows],
+        )
+        parts.append(
+            _section(
+                "Table VIII's modes for the models of Table VI",
+                counts,
+                f"Levels: {risk_levels_note(doc, counts)}.",
+            )
+        )
     holdout = merged(out / "eval_holdout")
     parts.append("## A network held out from training\n")
     if holdout is None:
