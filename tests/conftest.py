@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -33,6 +34,34 @@ def default_disposition(signum: int) -> None:
     inherits that; a test that sends a signal gives it the default, as a terminal would.
     """
     signal.signal(signum, signal.SIG_DFL)
+
+
+def wait_for_file(
+    folder: Path,
+    pattern: str,
+    min_size: int = -1,
+    proc: subprocess.Popen[str] | subprocess.Popen[bytes] | None = None,
+    timeout: float = 120,
+) -> Path:
+    """The first file matching `pattern` in `folder` that holds more than `min_size` bytes.
+
+    Waits for it (any size by default: until the file exists).
+
+    How the kill and signal tests find the moment a run is mid-write, not after a fixed time:
+    on a busy machine the start alone can take seconds. Fails if `proc` exits first or after
+    `timeout` s.
+    """
+    deadline = time.time() + timeout
+    while True:
+        for path in folder.glob(pattern):
+            try:
+                if path.stat().st_size > min_size:
+                    return path
+            except FileNotFoundError:  # renamed between the listing and the stat
+                continue
+        assert proc is None or proc.poll() is None, f"exited ({proc.returncode}) before {pattern}"
+        assert time.time() < deadline, f"no {pattern} over {min_size} bytes in {folder}"
+        time.sleep(0.05)
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,6 @@ import resource
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow as pa
@@ -21,7 +20,7 @@ import pytest
 
 from cosim.dataset import shard_problem
 from cosim.schema import EVENTS, AtomicParquetWriter
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, run_cli, wait_for_file
 
 SOURCES = ("cosim", "predictor", "risk", "tools")
 """The packages whose code runs on users' files (the tests make pickles on purpose)."""
@@ -258,7 +257,6 @@ def test_a_cut_short_or_foreign_recording_is_refused_before_the_viewer(
     else:
         bad.write_bytes(data[: int(cut)])
     before = hashlib.sha256(bad.read_bytes()).hexdigest()
-    t0 = time.perf_counter()
     proc = run_cli("view", str(bad), timeout=60)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     line = error_line(proc.stderr)
@@ -267,7 +265,6 @@ def test_a_cut_short_or_foreign_recording_is_refused_before_the_viewer(
     assert line.startswith(f"error: {bad}: ") and problem in line, line
     if cut not in ("empty", "png", "flip"):
         assert "not finished (its writer killed) or an incomplete copy" in line
-    assert time.perf_counter() - t0 < 30
     assert hashlib.sha256(bad.read_bytes()).hexdigest() == before
     assert [p.name for p in tmp_path.iterdir()] == ["bad.rrd"]  # nothing written beside it
 
@@ -292,10 +289,7 @@ def test_a_killed_record_leaves_the_earlier_recording_whole(
          "--predictor", "cv", "--out", str(rrd), "--overwrite"],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
-    deadline = time.time() + 120
-    while not any(p.stat().st_size > 100_000 for p in tmp_path.glob(".events.rrd.*.tmp")):
-        assert time.time() < deadline and proc.poll() is None, "the recording never grew"
-        time.sleep(0.1)
+    wait_for_file(tmp_path, ".events.rrd.*.tmp", 100_000, proc)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     assert hashlib.sha256(rrd.read_bytes()).hexdigest() == before

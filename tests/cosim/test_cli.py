@@ -7,14 +7,13 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 
 from cosim.nets import bundled_names
-from tests.conftest import ROOT, default_disposition, run_cli
+from tests.conftest import ROOT, default_disposition, run_cli, wait_for_file
 
 
 def test_nets_lists_every_bundled_network_with_its_description() -> None:
@@ -104,11 +103,7 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
     )  # fmt: skip
     # Interrupt once rows are being written (the first batch of the trajectories file is on
     # disk), not after a fixed time: on a busy machine the start alone can take seconds.
-    deadline = time.time() + 120
-    while time.time() < deadline and not any(
-        f.stat().st_size > 0 for f in out.glob(".trajectories.parquet.*.tmp")
-    ):
-        time.sleep(0.2)
+    wait_for_file(out, ".trajectories.parquet.*.tmp", 0, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -132,10 +127,7 @@ def test_sigterm_stops_a_hazard_run_as_ctrl_c_does(tmp_path: Path, command: str)
         preexec_fn=lambda: default_disposition(signal.SIGTERM),
     )  # fmt: skip
     # Stop once the first event's window is in the tracks file (a row group written).
-    deadline = time.time() + 120
-    while not any(f.stat().st_size > 1000 for f in out.glob(".tracks.parquet.*.tmp")):
-        assert time.time() < deadline and proc.poll() is None, "no event was recorded"
-        time.sleep(0.1)
+    wait_for_file(out, ".tracks.parquet.*.tmp", 1000, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err

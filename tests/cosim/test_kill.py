@@ -21,7 +21,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cosim.dataset import CHECKSUMS, SHARD_FILES, sha256, shard_problem
-from tests.conftest import ROOT, default_disposition, run_cli
+from tests.conftest import ROOT, default_disposition, run_cli, wait_for_file
 
 ARGS = ["--nets", "highway_merge", "--events", "3", "--events-per-shard", "1", "--seed", "3"]
 TABLES = ("events.parquet", "tracks.parquet", "lanes.parquet")
@@ -76,13 +76,6 @@ def processes_mentioning(text: str) -> list[int]:
     return pids
 
 
-def wait_for(path: Path, timeout: float = 120) -> None:
-    deadline = time.time() + timeout
-    while not path.exists():
-        assert time.time() < deadline, f"{path} never appeared"
-        time.sleep(0.05)
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The same dataset built without interruption, with two workers."""
@@ -108,7 +101,7 @@ def test_killed_at_every_kind_of_moment_then_finished(reference: Path, tmp_path:
         [sys.executable, "-m", "cosim", "dataset", "--out", str(out), *ARGS, "--workers", "1"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    wait_for(out / ".shard_0001.tmp" / "lanes.parquet")
+    wait_for_file(out / ".shard_0001.tmp", "lanes.parquet")
     rival = run_cli("dataset", "--out", str(out), *ARGS)
     assert rival.returncode == 1 and "another cosim dataset" in rival.stderr, rival.stderr
     delay = random.uniform(0.0, 2.0)
@@ -168,7 +161,7 @@ def test_sigterm_stops_the_shard_runs_keeps_complete_shards_and_a_rerun_finishes
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: default_disposition(signal.SIGTERM),
     )  # fmt: skip
-    wait_for(out / ".shard_0001.tmp" / "lanes.parquet")  # shard 0 done, shard 1 simulating
+    wait_for_file(out / ".shard_0001.tmp", "lanes.parquet")  # shard 0 done, shard 1 simulating
     time.sleep(random.uniform(0.0, 1.0))
     build.send_signal(signal.SIGTERM)  # to the build only, as `kill PID` does
     _, err = build.communicate(timeout=60)
