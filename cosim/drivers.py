@@ -18,6 +18,9 @@ from cosim.roads import Path2D, clip
 
 G = 9.81
 """Gravity (m/s^2)."""
+SWERVE_ROOM = 3.0
+"""Seconds of the current speed a lane must go on for to swerve into it (`swerve_needs_road`):
+a swerve and settling in the new lane take about that long."""
 
 MANEUVERS = ("braking_only", "steering_only", "braking_then_steering", "steering_then_braking")
 """The paper's manoeuvre types (Table II), in the order of `DriverProfile.maneuver_mix`."""
@@ -42,6 +45,13 @@ class DriverProfile:
             lateral acceleration it wants (the friction circle shared in favour of the swerve,
             as a driver who decides to steer round does); False: braking keeps whatever
             friction it uses and steering gets the rest.
+        follow_curve: `lat_accel` is what the driver accepts on top of what the road's bend
+            needs (up to the friction limit); False: it caps the whole lateral acceleration,
+            so at speed on a bend tighter than v^2 / lat_accel the car runs wide, off the
+            road if the bend is long enough.
+        swerve_needs_road: swerves only into a lane that goes on for `SWERVE_ROOM` s at the
+            current speed, not into an acceleration lane about to end; False: into any lane
+            beside it.
     """
 
     name: str
@@ -55,6 +65,8 @@ class DriverProfile:
     switch_delay: float
     maneuver_mix: tuple[float, float, float, float]
     grip_to_steer: bool = False
+    follow_curve: bool = False
+    swerve_needs_road: bool = False
 
     def __post_init__(self) -> None:
         if abs(sum(self.maneuver_mix) - 1.0) > 1e-9 or min(self.maneuver_mix) < 0:
@@ -91,7 +103,7 @@ dataset and checkpoints: its realised mix is far from the paper's (docs/events.m
 
 
 PROFILES_V2: tuple[DriverProfile, ...] = tuple(
-    replace(p, grip_to_steer=True)
+    replace(p, grip_to_steer=True, follow_curve=True, swerve_needs_road=True)
     for p in (
         # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
         DriverProfile(
@@ -135,7 +147,10 @@ reaction medians 0.55 to 1.3 s (v1: up to 2.6 s; no driver slower than a primed 
 reacting to an unexpected event); emergency swerves at 3.5 to 7 m/s^2 of lateral acceleration
 (v1: 2 to 6), quicker steering and a shorter switch between the two actions; braking only
 planned in 2 to 5 % of events (slow targets end up braking only anyway); and
-`grip_to_steer`: a driver who steers while braking eases off the brake."""
+`grip_to_steer`: a driver who steers while braking eases off the brake; and `follow_curve`: the
+accepted lateral acceleration is the swerve's, on top of the bend's; and `swerve_needs_road`: no
+swerve into a lane that ends just ahead (v1 ran 1 % of its targets off the road, 5 % on
+rural_merge, mostly swerving without braking)."""
 
 POPULATIONS: dict[str, tuple[DriverProfile, ...]] = {"v1": PROFILES_V1, "v2": PROFILES_V2}
 """The driver populations by the name `--drivers` takes."""
@@ -222,8 +237,9 @@ class EvasiveDriver:
     lane at the hazard onset); braking ramps up with the profile's jerk to the planned
     deceleration, capped by friction; steering tracks `path` shifted by one lane width to
     `steer_side` with pure pursuit, its curvature capped by the accepted lateral acceleration
-    and the remaining friction, the steering angle by its rate limit. After a contact
-    (`stopped`) it brakes at the friction limit with the wheel straightened until it stands.
+    (on top of the bend's with `follow_curve`) and the remaining friction, the steering angle
+    by its rate limit. After a contact (`stopped`) it brakes at the friction limit with the
+    wheel straightened until it stands.
 
     Attributes:
         first_action: seconds after onset at which the driver first braked or steered (None
@@ -256,7 +272,7 @@ class EvasiveDriver:
         if not self.stopped and self.first_action is None and (braking or steering):
             self.first_action = round(t, 10)
         v = max(s.speed, 0.1)
-        kappa = 0.0
+        kappa = kappa_road = 0.0
         if not self.stopped:
             # Lateral: pure pursuit on the lane path, at the held offset, then shifted.
             offset = self.plan.steer_side * self.lane_width if steering else self.hold_offset
@@ -266,21 +282,30 @@ class EvasiveDriver:
             alpha = math.atan2(gy - s.y, gx - s.x) - s.heading
             alpha = math.atan2(math.sin(alpha), math.cos(alpha))
             kappa = 2.0 * math.sin(alpha) / look
+            if self.profile.follow_curve:  # the mean curvature of the road over the look-ahead
+                turn = self.path.heading_at(s_now + look) - self.path.heading_at(s_now)
+                kappa_road = math.remainder(turn, 2 * math.pi) / look
         if self.stopped:
             want, jerk = -friction, 200.0
         else:
             want, jerk = (-self.plan.brake_decel if braking else 0.0), self.profile.brake_jerk
             if steering and self.profile.grip_to_steer:
                 # The swerve's lateral acceleration first; the brake gets what friction is left.
-                lat_want = min(abs(kappa) * v**2, self.profile.lat_accel)
+                lat_want = min(abs(kappa) * v**2, abs(kappa_road) * v**2 + self.profile.lat_accel)
                 want = max(want, -math.sqrt(max(friction**2 - lat_want**2, 0.0)))
         accel = clip(want, s.accel - jerk * dt, s.accel + jerk * dt)
         accel = max(accel, -friction)
         if self.stopped:
             steer_want = 0.0
         else:
-            lat_cap = min(self.profile.lat_accel, math.sqrt(max(friction**2 - accel**2, 0.0)))
-            kappa = clip(kappa, -lat_cap / v**2, lat_cap / v**2)
+            grip = math.sqrt(max(friction**2 - accel**2, 0.0))
+            if self.profile.follow_curve:
+                swerve = self.profile.lat_accel / v**2
+                kappa = clip(kappa, kappa_road - swerve, kappa_road + swerve)
+                kappa = clip(kappa, -grip / v**2, grip / v**2)
+            else:
+                lat_cap = min(self.profile.lat_accel, grip)
+                kappa = clip(kappa, -lat_cap / v**2, lat_cap / v**2)
             steer_want = clip(math.atan(kappa * self.wheelbase), -0.5, 0.5)
         step_d = self.profile.steer_rate * dt
         s.steer = clip(steer_want, s.steer - step_d, s.steer + step_d)

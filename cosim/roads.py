@@ -73,9 +73,18 @@ class Path2D:
         t_i = along if i == len(self._unit) - 1 or i == 0 else clip(along, 0.0, self._seg_len[i])
         return float(self.s[i] + t_i), d, float(np.arctan2(u[1], u[0]))
 
+    def _segment(self, s: float) -> int:
+        """The segment at arc length s (the first or last one past the ends)."""
+        return min(max(int(np.searchsorted(self.s, s, side="right")) - 1, 0), len(self._unit) - 1)
+
+    def heading_at(self, s: float) -> float:
+        """Heading (rad, 0 = +x, CCW) at arc length s (past an end: its end segment's)."""
+        u = self._unit[self._segment(s)]
+        return float(np.arctan2(u[1], u[0]))
+
     def point_at(self, s: float, d: float = 0.0) -> tuple[float, float]:
         """World point (m) at arc length s, offset d to the left (extrapolated past the ends)."""
-        i = min(max(int(np.searchsorted(self.s, s, side="right")) - 1, 0), len(self._unit) - 1)
+        i = self._segment(s)
         u = self._unit[i]
         p = self.points[i] + (s - self.s[i]) * u
         return float(p[0] - d * u[1]), float(p[1] + d * u[0])
@@ -91,6 +100,8 @@ class RoadMap:
         self.lanes: dict[str, Lane] = {}
         self._next: dict[str, list[tuple[str, str, str]]] = {}
         self._edge_lanes: dict[str, list[str]] = {}
+        # Every lane's centreline segments (start, end, half width), built at the first `on_road`.
+        self._segments: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         for edge in net.getEdges(withInternal=True):
             ids = []
             for lane in edge.getLanes():
@@ -139,6 +150,26 @@ class RoadMap:
         ids = self._edge_lanes[lane.edge_id]
         j = lane.index + side
         return self.lanes[ids[j]] if 0 <= j < len(ids) else None
+
+    def on_road(self, points: np.ndarray) -> np.ndarray:
+        """(K,) bool: whether each of `points` (K, 2) in m lies on a lane.
+
+        On a lane: within half its width of its centreline; junctions' internal lanes count.
+        """
+        if self._segments is None:
+            lanes = list(self.lanes.values())
+            self._segments = (
+                np.concatenate([lane.shape[:-1] for lane in lanes]),
+                np.concatenate([lane.shape[1:] for lane in lanes]),
+                np.concatenate([np.full(len(lane.shape) - 1, 0.5 * lane.width) for lane in lanes]),
+            )
+        a, b, half = self._segments
+        ab = b - a
+        length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+        rel = np.asarray(points, np.float64)[:, None, :] - a[None]  # (K, S, 2)
+        t = np.clip(np.einsum("ksj,sj->ks", rel, ab) / length2, 0.0, 1.0)
+        off = rel - t[..., None] * ab
+        return np.asarray((np.hypot(off[..., 0], off[..., 1]) <= half).any(axis=1))
 
     def path_ahead(
         self, lane_id: str, route: list[str] | None = None, ahead: float = 250.0

@@ -22,6 +22,7 @@ import pyarrow as pa
 import risk
 from cosim.drivers import (
     DEFAULT_DRIVERS,
+    SWERVE_ROOM,
     BicycleState,
     DriverProfile,
     EvasiveDriver,
@@ -591,7 +592,7 @@ class HazardRunner:
             if ev.hazard.onset:
                 ev.onset_step = frame.step
                 ev.onset_lane = frame.lane_id[ti]
-                ev.plan = draw_plan(ev.profile, self.rng, self._steer_side(ev, frame.lane_id[ti]))
+                ev.plan = draw_plan(ev.profile, self.rng, self._steer_side(ev, frame, ti))
                 if self.observer is not None:
                     self.observer.event(self, "onset", ev, frame)
             elif (frame.step - ev.trigger_step) * STEP > self.p.onset_timeout:
@@ -618,17 +619,37 @@ class HazardRunner:
                 self.observer.event(self, "finish", ev, frame)
             self._finish(ev, tracks)
 
-    def _steer_side(self, ev: ActiveEvent, lane_id: str) -> int:
-        """Where the driver can swerve (+1 left, -1 right, 0 nowhere).
+    def _steer_side(self, ev: ActiveEvent, frame: Frame, ti: int) -> int:
+        """Where the target's driver can swerve (+1 left, -1 right, 0 nowhere).
 
         Away from an intruder if there is a lane there, else the other side; for a rear-end
-        the left (overtaking) side first.
+        the left (overtaking) side first. With the profile's `swerve_needs_road`, a side where
+        the road ends within `SWERVE_ROOM` s at the target's speed is no room.
         """
         prefer = [-ev.side, ev.side] if ev.side else [1, -1]
+        lane_id = frame.lane_id[ti]
         for side in prefer:
-            if self.road.neighbour(lane_id, side) is not None:
-                return side
+            if self.road.neighbour(lane_id, side) is None:
+                continue
+            if ev.profile.swerve_needs_road and not self._road_beside(ev, frame, ti, side):
+                continue
+            return side
         return 0
+
+    def _road_beside(self, ev: ActiveEvent, frame: Frame, ti: int, side: int) -> bool:
+        """Whether the road goes on one lane to `side` of the target's path for a while.
+
+        The path is the one its driver steers by; the road must go on for `SWERVE_ROOM` s at
+        the target's speed: not where an acceleration lane ends, nor into the gore where a
+        deceleration lane leaves.
+        """
+        lane_id = frame.lane_id[ti]
+        path = self.road.path_ahead(lane_id, list(self.api.vehicle.getRoute(ev.target_id)))
+        s0, _, _ = path.project(float(frame.x[ti]), float(frame.y[ti]))
+        offset = side * self.road.lanes[lane_id].width
+        reach = max(SWERVE_ROOM * float(frame.speed[ti]), 10.0)
+        points = np.array([path.point_at(s0 + d, offset) for d in np.linspace(0.0, reach, 12)])
+        return bool(self.road.on_road(points).all())
 
     def _driver(self, ev: ActiveEvent, frame: Frame, ti: int, t: float) -> EvasiveDriver:
         lane = frame.lane_id[ti]

@@ -3,15 +3,27 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
 from cosim import dataset
-from cosim.drivers import DEFAULT_DRIVERS, POPULATIONS, DriverProfile, population
+from cosim.drivers import (
+    DEFAULT_DRIVERS,
+    POPULATIONS,
+    BicycleState,
+    DriverProfile,
+    EvasiveDriver,
+    ReactionPlan,
+    population,
+)
 from cosim.hazards import HazardParams
+from cosim.nets import bundled
+from cosim.roads import Path2D, RoadMap
 from cosim.scenario import HazardRunConfig, HazardRunner
 from tests.conftest import run_cli
 from tests.cosim.staged import staged_net
@@ -112,3 +124,55 @@ def test_dataset_records_its_population_and_refuses_to_mix(tmp_path: Path) -> No
     assert dataset.shard_drivers(out / "shard_0000") == "v1"
     with pytest.raises(dataset.DatasetError, match="made with --drivers v1"):
         dataset.build(out, ["ring_merge"], 2, 1, 0, 2)
+
+
+def offset_after_a_bend(follow_curve: bool, steer_side: int) -> float:
+    """Lateral offset (m, + left) from a 250 m-radius left bend after 6 s at 25 m/s.
+
+    The bend needs 2.5 m/s^2 of lateral acceleration; the driver accepts 2.0 for a swerve.
+    steer_side -1: a swerve one lane (3.5 m) to the right, the outside of the bend; 0: no
+    swerve, the driver keeps to the lane.
+    """
+    radius, speed = 250.0, 25.0
+    angle = np.linspace(0.0, 1.5, 400)  # rad of the arc: 375 m, more than 6 s of driving
+    path = Path2D(np.stack([radius * np.sin(angle), radius * (1 - np.cos(angle))], axis=1))
+    profile = replace(
+        DriverProfile("bend", 0.5, 0.0, 6.0, 0.0, 20.0, 2.0, 0.4, 0.8, (0.0, 1.0, 0.0, 0.0)),
+        follow_curve=follow_curve,
+    )
+    steer = 0.5 if steer_side else math.inf
+    plan = ReactionPlan("steering_only", 0.5, 6.0, math.inf, steer, steer_side)
+    state = BicycleState(x=0.0, y=0.0, heading=0.0, speed=speed)
+    driver = EvasiveDriver(profile, plan, state, path, 3.5, 2.7, onset_in=0.0)
+    for _ in range(120):
+        driver.step(0.05)
+    assert state.speed == speed  # neither braked
+    return path.project(state.x, state.y)[1]
+
+
+def test_a_swerve_on_a_bend_keeps_to_the_road_with_follow_curve() -> None:
+    # v2 (follow_curve): the accepted lateral acceleration is the swerve's, on top of the
+    # bend's; the car ends in the next lane, or in its own.
+    assert offset_after_a_bend(True, -1) == pytest.approx(-3.5, abs=0.3)
+    assert offset_after_a_bend(True, 0) == pytest.approx(0.0, abs=0.1)
+    # v1: the cap is the whole lateral acceleration, 0.5 m/s^2 short of the bend's: the car
+    # runs wide, off a two-lane road, swerving or not.
+    assert offset_after_a_bend(False, -1) < -3.5 - 2.0
+    assert offset_after_a_bend(False, 0) < -2.0
+    assert all(p.follow_curve for p in POPULATIONS["v2"])
+    assert not any(p.follow_curve for p in POPULATIONS["v1"])
+
+
+def test_an_acceleration_lane_that_ends_is_no_room_to_swerve_into() -> None:
+    # rural_merge's on-ramp runs beside the main lanes as lane 0 of `main_acc` (246.7 m), which
+    # ends with the edge, on a bend; lane 1 leads on into `main_down`.
+    road = RoadMap(bundled("rural_merge").net_file)
+    path = road.path_ahead("main_acc_1", ["main_acc", "main_down"])
+    width = road.lanes["main_acc_1"].width
+    ahead = [0.0, 100.0, 240.0, 255.0, 270.0]
+    # One lane to the right of the path: on the ramp lane while it lasts, then off the road.
+    right = np.array([path.point_at(s, -width) for s in ahead])
+    assert road.on_road(right).tolist() == [True, True, True, False, False]
+    assert road.on_road(np.array([path.point_at(s) for s in ahead])).all()
+    assert all(p.swerve_needs_road for p in POPULATIONS["v2"])
+    assert not any(p.swerve_needs_road for p in POPULATIONS["v1"])
