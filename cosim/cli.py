@@ -20,6 +20,7 @@ from typer.core import TyperGroup
 from cosim import nets as netlib
 from cosim.drivers import DEFAULT_DRIVERS, POPULATIONS
 from cosim.run import OUTPUT_FILES, OutputError, RunConfig, prepare_output, run
+from cosim.signals import STOP_SIGNALS
 from cosim.simulation import SimulationError
 
 if TYPE_CHECKING:
@@ -51,7 +52,7 @@ class StopSignals:
     stays ignored.
     """
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGNALS = STOP_SIGNALS
 
     def __init__(self) -> None:
         self.received: int | None = None

@@ -20,6 +20,7 @@ import numpy as np
 import pyarrow as pa
 
 import risk
+from cosim import signals
 from cosim.drivers import (
     DEFAULT_DRIVERS,
     SWERVE_ROOM,
@@ -728,10 +729,9 @@ class HazardRunner:
         frames = list(self.buffer)
         assert frames[WINDOW_BEFORE].step == ev.onset_step and len(frames) == WINDOW
         rows = window_rows(ev.event_id, frames, ev.target_id, ev.hazard.vehicle_id)
-        tracks.write(rows.columns, sort_by=("frame", "vehicle_id"))
         label = self._label(frames, ev)
         assert ev.plan is not None
-        self.event_rows.append({
+        row = {
             "event_id": ev.event_id, "net": self.net.name, "seed": self.config.seed,
             "target_id": ev.target_id, "hazard_id": ev.hazard.vehicle_id,
             "conflict_type": ev.conflict_type,
@@ -742,16 +742,20 @@ class HazardRunner:
             "collision_rel_speed": ev.collision_rel_speed,
             "maneuver": label, "driver_profile": ev.profile.name,
             "reaction_time": ev.driver.first_action if ev.driver is not None else None,
-        })  # fmt: skip
-        s = self.summary
-        s.events += 1
-        _count(s.by_conflict, ev.conflict_type)
-        _count(s.by_collision, collision_bin(ev.collision_time))
-        _count(s.by_maneuver, label)
-        if (ev.collision_time is not None) == ev.sumo_contact:
-            s.sumo_agrees += 1
-        else:
-            s.sumo_disagrees += 1
+        }  # fmt: skip
+        # The event's tracks and its row together or neither: a stop signal waits till both.
+        with signals.held():
+            tracks.write(rows.columns, sort_by=("frame", "vehicle_id"))
+            self.event_rows.append(row)
+            s = self.summary
+            s.events += 1
+            _count(s.by_conflict, ev.conflict_type)
+            _count(s.by_collision, collision_bin(ev.collision_time))
+            _count(s.by_maneuver, label)
+            if (ev.collision_time is not None) == ev.sumo_contact:
+                s.sumo_agrees += 1
+            else:
+                s.sumo_disagrees += 1
         self._close(ev)
 
     def _label(self, frames: list[Frame], ev: ActiveEvent) -> str:

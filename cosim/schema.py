@@ -16,6 +16,8 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from cosim import signals
+
 SCHEMA_VERSION = 1
 
 VEHICLE_FIELDS: list[pa.Field] = [
@@ -133,12 +135,15 @@ class AtomicParquetWriter:
         if sort_by:
             table = table.sort_by([(name, "ascending") for name in sort_by])
         if table.num_rows:
-            try:
-                self._writer.write_table(table)
-            except BaseException:
-                self._failed = True  # e.g. a full disk: what is on disk is not a table
-                raise
-            self.rows += table.num_rows
+            # A Ctrl-C or SIGTERM waits for the row group to be complete (it would otherwise
+            # leave a file that is not a table, and nothing of the run would be published).
+            with signals.held():
+                try:
+                    self._writer.write_table(table)
+                except BaseException:
+                    self._failed = True  # e.g. a full disk: what is on disk is not a table
+                    raise
+                self.rows += table.num_rows
 
     def close(self) -> None:
         """Write the footer and rename the file into place (idempotent).

@@ -103,7 +103,7 @@ def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
     )  # fmt: skip
     # Interrupt once rows are being written (the first batch of the trajectories file is on
     # disk), not after a fixed time: on a busy machine the start alone can take seconds.
-    wait_for_file(out, ".trajectories.parquet.*.tmp", 0, proc)
+    wait_for_file(out, ".trajectories.parquet.*.tmp", 1000, proc)  # past the magic bytes
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
