@@ -221,8 +221,9 @@ def curved_field(
     u -= 1.0  # -(1 - kappa y')
     phi = x
     np.arctan2(kx, u, out=phi)  # theta' - pi, in (-pi, pi]
-    # hypot via sqrt: numpy's hypot is an order of magnitude slower, and nothing here is
-    # large enough to overflow a square.
+    # hypot via sqrt: numpy's hypot is an order of magnitude slower. A square overflows only
+    # for absurd curvatures (yaw rates up to 1e300 rad/s in tests/risk/test_extremes.py);
+    # numpy warns, and the result stays finite and in range, which that test checks.
     h = kx
     h *= h
     u *= u
