@@ -81,3 +81,32 @@ def test_ring_demand_fills_the_ring_with_the_vehicles_asked_for(tmp_path: Path) 
     options = sumo_args(bundled("ring_merge").net_file, [routes], seed=1)
     ms, mean_vehicles, at_end = bench_scaling.sumo_alone_run(options, 400, sublanes=True)
     assert ms > 0 and mean_vehicles < at_end and at_end >= 120
+
+
+def test_offroad_counts_each_departure_once_before_or_after_the_contact(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from tools import offroad
+
+    # Event 1 leaves the road while driving (t = 1.0, no contact); event 2 after its contact
+    # at 0.5 s; event 3 was off its lane only before the onset; the hazard of event 3 (not a
+    # target) leaves the road too.
+    rows = [
+        (1, -1.0, "target", "a_0"), (1, 1.0, "target", ""), (1, 1.05, "target", None),
+        (2, 0.2, "target", "a_0"), (2, 0.8, "target", ""),
+        (3, -0.5, "target", ""), (3, 0.5, "target", "a_1"), (3, 0.5, "hazard", ""),
+    ]  # fmt: skip
+    event_id, t, role, lane = (list(c) for c in zip(*rows, strict=True))
+    shard = tmp_path / "ds" / "shard_0000"
+    shard.mkdir(parents=True)
+    pq.write_table(pa.table({"event_id": event_id, "t": t, "role": role, "lane_id": lane}),
+                   shard / "tracks.parquet")  # fmt: skip
+    events = {"event_id": [1, 2, 3], "collision_time": [None, 0.5, None]}
+    pq.write_table(pa.table(events), shard / "events.parquet")
+    summary = {"summary": {"lost_vehicles": 1}, "config": {"drivers": "v2"}}
+    (shard / "run.json").write_text(json.dumps(summary))
+    c = offroad.count(tmp_path / "ds")
+    assert (c.events, c.while_driving, c.after_contact, c.lost_vehicles) == (3, 1, 1, 1)
+    assert c.drivers == "v2"
+    assert offroad.run_folders(shard) == [shard]  # a run folder is its own
