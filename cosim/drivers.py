@@ -149,8 +149,9 @@ reacting to an unexpected event); emergency swerves at 3.5 to 7 m/s^2 of lateral
 planned in 2 to 5 % of events (slow targets end up braking only anyway); and
 `grip_to_steer`: a driver who steers while braking eases off the brake; and `follow_curve`: the
 accepted lateral acceleration is the swerve's, on top of the bend's; and `swerve_needs_road`: no
-swerve into a lane that ends just ahead (v1 ran 1 % of its targets off the road, 5 % on
-rural_merge, mostly swerving without braking)."""
+swerve into a lane that ends just ahead (v1's targets left the road while driving in 22 of
+the shipped 5,000 events and 13 of 400 on rural_merge, mostly swerving without braking;
+`python -m tools.offroad`, docs/events.md)."""
 
 POPULATIONS: dict[str, tuple[DriverProfile, ...]] = {"v1": PROFILES_V1, "v2": PROFILES_V2}
 """The driver populations by the name `--drivers` takes."""
