@@ -42,6 +42,8 @@ def count(root: Path) -> OffRoad:
     """The targets of `root`'s events that leave the road at or after the onset."""
     out = OffRoad()
     for folder in run_folders(root):
+        if not (folder / "events.parquet").is_file():
+            raise SystemExit(f"{folder}: no events.parquet (not a `cosim run --hazards` folder)")
         events = {r["event_id"]: r for r in pq.read_table(folder / "events.parquet").to_pylist()}
         out.events += len(events)
         doc = json.loads((folder / "run.json").read_text())
@@ -69,11 +71,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folders", nargs="+", type=Path, help="run folders or datasets")
     args = parser.parse_args()
+    counts = [(root, count(root)) for root in args.folders]  # every folder read before printing
     print("| events | drivers | targets off the road while driving | after their contact "
           "| `lost_vehicles` |")  # fmt: skip
     print("|---|---|---|---|---|")
-    for root in args.folders:
-        c = count(root)
+    for root, c in counts:
         print(f"| `{root}`, {c.events} | {c.drivers} | {c.while_driving} | {c.after_contact} "
               f"| {c.lost_vehicles} |")  # fmt: skip
 
