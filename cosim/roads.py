@@ -100,8 +100,9 @@ class RoadMap:
         self.lanes: dict[str, Lane] = {}
         self._next: dict[str, list[tuple[str, str, str]]] = {}
         self._edge_lanes: dict[str, list[str]] = {}
-        # Every lane's centreline segments (start, end, half width), built at the first `on_road`.
-        self._segments: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # Every lane's centreline segments for `on_road`, built at its first call: start (S, 2),
+        # start-to-end vector (S, 2), its squared length (S,) and the lane's half width (S,).
+        self._segments: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         for edge in net.getEdges(withInternal=True):
             ids = []
             for lane in edge.getLanes():
@@ -158,14 +159,12 @@ class RoadMap:
         """
         if self._segments is None:
             lanes = list(self.lanes.values())
-            self._segments = (
-                np.concatenate([lane.shape[:-1] for lane in lanes]),
-                np.concatenate([lane.shape[1:] for lane in lanes]),
-                np.concatenate([np.full(len(lane.shape) - 1, 0.5 * lane.width) for lane in lanes]),
-            )
-        a, b, half = self._segments
-        ab = b - a
-        length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+            a = np.concatenate([lane.shape[:-1] for lane in lanes])
+            ab = np.concatenate([lane.shape[1:] for lane in lanes]) - a
+            length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+            half = np.concatenate([np.full(len(ln.shape) - 1, 0.5 * ln.width) for ln in lanes])
+            self._segments = (a, ab, length2, half)
+        a, ab, length2, half = self._segments
         rel = np.asarray(points, np.float64)[:, None, :] - a[None]  # (K, S, 2)
         t = np.clip(np.einsum("ksj,sj->ks", rel, ab) / length2, 0.0, 1.0)
         off = rel - t[..., None] * ab

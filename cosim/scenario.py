@@ -58,7 +58,7 @@ from cosim.hazards import (
 from cosim.lanes import lanes_table
 from cosim.nets import NetSpec
 from cosim.recording import TrajectoryRecorder
-from cosim.roads import Lane, RoadMap
+from cosim.roads import Lane, Path2D, RoadMap
 from cosim.run import RunConfig, write_run_json
 from cosim.schema import EVENTS, TRACKS, AtomicParquetWriter, write_table
 from cosim.simulation import TRACI_ERRORS, Frame, Simulation
@@ -171,6 +171,9 @@ class ActiveEvent:
     plan: ReactionPlan | None = None
     driver: EvasiveDriver | None = None
     onset_lane: str = ""
+    path: Path2D | None = None
+    """From the onset: the target's lane and the lanes ahead on its route, which its driver
+    steers by (`RoadMap.path_ahead`)."""
     collision_time: float | None = None
     collision_partner: str | None = None
     collision_rel_speed: float | None = None
@@ -593,6 +596,8 @@ class HazardRunner:
             if ev.hazard.onset:
                 ev.onset_step = frame.step
                 ev.onset_lane = frame.lane_id[ti]
+                route = list(self.api.vehicle.getRoute(ev.target_id))
+                ev.path = self.road.path_ahead(ev.onset_lane, route)
                 ev.plan = draw_plan(ev.profile, self.rng, self._steer_side(ev, frame, ti))
                 if self.observer is not None:
                     self.observer.event(self, "onset", ev, frame)
@@ -644,17 +649,18 @@ class HazardRunner:
         the target's speed: not where an acceleration lane ends, nor into the gore where a
         deceleration lane leaves.
         """
-        lane_id = frame.lane_id[ti]
-        path = self.road.path_ahead(lane_id, list(self.api.vehicle.getRoute(ev.target_id)))
+        path = ev.path
+        assert path is not None
         s0, _, _ = path.project(float(frame.x[ti]), float(frame.y[ti]))
-        offset = side * self.road.lanes[lane_id].width
+        offset = side * self.road.lanes[frame.lane_id[ti]].width
         reach = max(SWERVE_ROOM * float(frame.speed[ti]), 10.0)
         points = np.array([path.point_at(s0 + d, offset) for d in np.linspace(0.0, reach, 12)])
         return bool(self.road.on_road(points).all())
 
     def _driver(self, ev: ActiveEvent, frame: Frame, ti: int, t: float) -> EvasiveDriver:
         lane = frame.lane_id[ti]
-        path = self.road.path_ahead(lane, list(self.api.vehicle.getRoute(ev.target_id)))
+        assert ev.path is not None
+        path = ev.path
         width = self.road.lanes[lane].width if lane in self.road.lanes else 3.2
         state = BicycleState(
             x=float(frame.x[ti]), y=float(frame.y[ti]), heading=float(frame.heading[ti]),
