@@ -30,6 +30,11 @@ SCENE_FIELDS = ("agents", "agents_valid", "risk", "map", "map_valid")
 """The `Batch` fields the encoder reads, in the order of `SceneEncoder.encode`'s arguments."""
 
 
+def scene_tensors(batch: Batch) -> tuple[torch.Tensor, ...]:
+    """The batch's `SCENE_FIELDS`, in that order: `SceneEncoder.encode`'s arguments."""
+    return tuple(getattr(batch, name) for name in SCENE_FIELDS)
+
+
 @dataclass(frozen=True)
 class SceneEncoding:
     """The encoder's output for a batch of B scenes (N agents, M polylines, D = d_encoder).
@@ -134,7 +139,7 @@ class SceneEncoder(nn.Module):
 
     def forward(self, batch: Batch) -> SceneEncoding:
         """Encode a batch: its `SCENE_FIELDS`, the only ones the model reads."""
-        return self.encode(*(getattr(batch, name) for name in SCENE_FIELDS))
+        return self.encode(*scene_tensors(batch))
 
     def encode(
         self,

@@ -16,7 +16,7 @@ from torch import nn
 
 from predictor.config import ModelConfig
 from predictor.decoder import IntentionDecoder, LayerPrediction
-from predictor.encoder import SCENE_FIELDS, SceneEncoder, SceneEncoding
+from predictor.encoder import SceneEncoder, SceneEncoding, scene_tensors
 from predictor.features import TRAJECTORY_LAYOUT
 from predictor.losses import LossTerms, risk_aware_loss
 from predictor.prediction import Prediction, batch_nms, inference
@@ -156,7 +156,7 @@ class RiskAwarePredictor(nn.Module):
 
         Runs the trace of `final_layer` (`_traced_final_layer`) unless `traced` is False.
         """
-        scene = tuple(getattr(batch, name) for name in SCENE_FIELDS)
+        scene = scene_tensors(batch)
         with inference(self):
             run = self._traced_final_layer(scene) if self.traced else self.final_layer
             out = run(*scene)
