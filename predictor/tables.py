@@ -229,17 +229,26 @@ def csv_text(table: Table) -> str:
 ROMAN = ("I", "II", "III", "IV", "V", "VI", "VII", "VIII")
 
 
-def risk_query_table(doc: Mapping[str, Any], labels: Sequence[str] | None = None) -> Table:
+RISK_QUERY_GROUPS = ("Crash Rate", "Maximum Traffic Risk", "Modes")
+"""The column groups of Table VIII (`risk_query_table`)."""
+
+
+def risk_query_table(
+    doc: Mapping[str, Any],
+    labels: Sequence[str] | None = None,
+    groups: Sequence[str] = RISK_QUERY_GROUPS,
+) -> Table:
     """Table VIII, per risk query level (I = lowest) and ERQ model.
 
     The crash rate of the top-6 modes that level produced, the mean of their max R_0 (raw
-    0..999), and how many of the top-6 modes it produced.
+    0..999), and how many of the top-6 modes it produced; `groups` picks which of these.
     """
     models: Mapping[str, Any] = doc["models"]
     chosen = [m for m in (labels or list(models)) if m in models and models[m].get("risk_queries")]
     columns = [Column("Crash Rate", m, ("crash_rate", m), 3, None, True) for m in chosen]
     columns += [Column("Maximum Traffic Risk", m, ("mean_max_R0", m), 1, None) for m in chosen]
     columns += [Column("Modes", m, ("modes", m), 0, None) for m in chosen]
+    columns = [c for c in columns if c.group in groups]
     depth = max((len(models[m]["risk_queries"]) for m in chosen), default=0)
     rows: list[tuple[str, list[float | None]]] = []
     for i in range(depth):

@@ -482,14 +482,8 @@ def report(out: Path, path: Path, data: Path | None, command: str) -> str:
     )
     # Which risk query the top-6 modes come from, for every N_risk of Table VI.
     names = [label for _, label in TABLE_ROWS["vi"][1]]
-    counts = risk_query_table(doc, names)
-    keep = [j for j, c in enumerate(counts.columns) if c.group == "Modes"]
-    if len(keep) > 2:
-        counts = Table(
-            counts.title,
-            [counts.columns[j] for j in keep],
-            [(level, [values[j] for j in keep]) for level, values in counts.rows],
-        )
+    counts = risk_query_table(doc, names, groups=("Modes",))
+    if len(counts.columns) > 2:
         parts.append(
             _section(
                 "Table VIII's modes for the models of Table VI",
