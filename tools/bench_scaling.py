@@ -251,11 +251,14 @@ def ring_routes(folder: Path, vehicles: int) -> Path:
     import xml.etree.ElementTree as ET
 
     from cosim.nets import bundled
+    from cosim.roads import RoadMap
 
     spec = bundled("ring_merge")
     tree = ET.parse(spec.route_files[0])
     root = tree.getroot()
-    share = {"circ_north": 651.34 / (651.34 + 1112.59)}  # ring_1 / (ring_1 + ring_2), m
+    lanes = RoadMap(spec.net_file).lanes
+    north_m, south_m = lanes["ring_1_0"].length, lanes["ring_2_0"].length  # the two long edges
+    share = {"circ_north": north_m / (north_m + south_m)}
     share["circ_south"] = 1.0 - share["circ_north"]
     north = round(vehicles * share["circ_north"])
     for flow in root.findall("flow"):
