@@ -549,6 +549,11 @@ CURVED_DEMAND = 1000.0
 """Demand per direction (veh/h at scale 1)."""
 
 
+def arc_centre(x: float, y: float, heading: float, radius: float, side: float) -> Point:
+    """Centre of the arc of `radius` (m) leaving (x, y) at `heading` (rad) to `side` (+1 left)."""
+    return x - side * radius * math.sin(heading), y + side * radius * math.cos(heading)
+
+
 def alignment_points(
     alignment: Sequence[tuple[str, float, float]], split_at: Sequence[int]
 ) -> list[list[Point]]:
@@ -575,8 +580,7 @@ def alignment_points(
             pieces[-1].append((x, y))
         else:
             side = 1.0 if turn > 0 else -1.0
-            cx = x - side * value * math.sin(heading)
-            cy = y + side * value * math.cos(heading)
+            cx, cy = arc_centre(x, y, heading, value, side)
             a0 = math.atan2(y - cy, x - cx)
             a1 = a0 + math.radians(turn)
             pts = arc((cx, cy), value, a0, a1)
@@ -712,8 +716,7 @@ def alignment_pose(alignment: Sequence[tuple[str, float, float]], s: float) -> t
             x, y = x + d * math.cos(heading), y + d * math.sin(heading)
         else:
             side = 1.0 if turn > 0 else -1.0
-            cx = x - side * value * math.sin(heading)
-            cy = y + side * value * math.cos(heading)
+            cx, cy = arc_centre(x, y, heading, value, side)
             a = math.atan2(y - cy, x - cx) + side * d / value
             x, y = cx + value * math.cos(a), cy + value * math.sin(a)
             heading += side * d / value
