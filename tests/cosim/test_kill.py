@@ -162,15 +162,19 @@ def test_sigterm_stops_the_shard_runs_keeps_complete_shards_and_a_rerun_finishes
         preexec_fn=lambda: default_disposition(signal.SIGTERM),
     )  # fmt: skip
     wait_for_file(out / ".shard_0001.tmp", "lanes.parquet")  # shard 0 done, shard 1 simulating
-    time.sleep(random.uniform(0.0, 1.0))
+    time.sleep(random.uniform(0.0, 0.3))
     build.send_signal(signal.SIGTERM)  # to the build only, as `kill PID` does
     _, err = build.communicate(timeout=60)
     assert build.returncode == 143, err
-    assert "Traceback" not in err and "stopped by SIGTERM: 1 complete shards kept" in err, err
+    # Shard 1 of one event can finish before the signal on a free core (under a second): then
+    # it is kept complete too. Either way only complete shards stay.
+    kept = [f"shard_{i:04d}" for i in range(2) if (out / f"shard_{i:04d}").is_dir()]
+    assert kept in (["shard_0000"], ["shard_0000", "shard_0001"]), sorted(os.listdir(out))
+    assert "Traceback" not in err and f"stopped by SIGTERM: {len(kept)} complete shards kept" in err
     # The build stopped its shard run before exiting: nothing runs on, nothing half-written.
     assert not processes_mentioning(str(out)), "a shard run outlived its build"
-    assert sorted(p.name for p in out.iterdir()) == [".lock", "shard_0000"]
-    assert shard_problem(out / "shard_0000") is None
+    assert sorted(p.name for p in out.iterdir()) == [".lock", *kept]
+    assert all(shard_problem(out / name) is None for name in kept)
 
     proc = run_cli("dataset", "--out", str(out), *ARGS, "--workers", "1")
     assert proc.returncode == 0, proc.stderr
