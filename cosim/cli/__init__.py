@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import typer
 
-from cosim.cli.common import Commands
+from cosim.cli.common import STOP, Commands, quick_exit
 from cosim.cli.dataset import dataset_command
 from cosim.cli.evaluate import evaluate_command
 from cosim.cli.export import export_command
@@ -47,8 +47,17 @@ app.command("export")(export_command)
 
 
 def main() -> None:
-    """Entry point for `python -m cosim`."""
+    """Run the app (`cosim.__main__.main`, which handles a stop while this module loads).
+
+    A command stopped by a signal ends with `quick_exit`: it has saved what it keeps, and
+    Python's own teardown would make the stop take a second longer.
+    """
     from cosim.dataset import die_with_parent
 
     die_with_parent()  # a shard process of `cosim dataset`: do not outlive it
-    app(prog_name="cosim")
+    try:
+        app(prog_name="cosim")
+    except SystemExit as done:
+        if STOP.received is not None:
+            quick_exit(done.code)
+        raise

@@ -7,9 +7,13 @@ one progress line on stderr (`progress_bar`). Imports neither SUMO nor torch.
 
 from __future__ import annotations
 
+import atexit
+import os
 import signal
+import sys
+import threading
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from types import FrameType
 from typing import Any, NoReturn
 
@@ -75,6 +79,28 @@ class StopSignals:
 
 
 STOP = StopSignals()
+
+
+def quick_exit(code: int | str | None) -> NoReturn:
+    """End the process now with `code`, as `sys.exit` would, without Python's teardown.
+
+    For a command stopped by a signal, whose files are saved and closed: the teardown (each of
+    the ~900 modules a run imports freed, the garbage collector run over them) took 0.3-1 s
+    on this machine, more than the rest of a stop (docs/reliability.md). What the teardown
+    would do that matters is done first: other threads are waited for, `atexit` functions run
+    (a library's flush or shutdown), stdout and stderr are flushed.
+    """
+    for thread in threading.enumerate():
+        if thread is not threading.main_thread() and not thread.daemon:
+            thread.join()
+    atexit._run_exitfuncs()  # what Python's exit runs before its teardown
+    if isinstance(code, str):  # as sys.exit: a message, printed, is status 1
+        print(code, file=sys.stderr)
+        code = 1
+    for stream in (sys.stdout, sys.stderr):
+        with suppress(OSError, ValueError):  # closed, or a pipe whose reader left
+            stream.flush()
+    os._exit(code or 0)
 
 
 def stopped(what: str) -> NoReturn:
