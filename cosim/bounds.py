@@ -9,11 +9,18 @@ kernel's OOM killer. The figures below were measured on the project's 2-core mac
   vehicles a demand asks for pile up in its insertion queue. `highway_merge` at `--scale 10000`
   (9,170 vehicles a second) held 46,680 loaded vehicles after 2 s simulated and 146 MB more than
   at the start: `BYTES_PER_VEHICLE`.
-- A step's time grows with the vehicles it loads: 150 ms a step at 9,170 vehicles a second of
-  demand, 2.2 s for one step at 27,500 (`--scale 30000`), and steps of tens of seconds at
-  91,700 (`--scale 100000`). Python's signal handlers run only between two SUMO steps (libsumo
-  keeps the interpreter's lock through a step), so a stop signal waits that long:
-  `MAX_DEMAND` keeps every step well under a second, and a SIGTERM within one.
+- A stop signal waits for the SUMO step in hand (libsumo keeps Python's interpreter lock
+  through a step, so no handler runs inside one) and then for SUMO's close; both grow with the
+  vehicles waiting in the insertion queue (`cosim run --net highway_merge --scale 5450`, libsumo
+  timed directly: `python -m tools.stop_time`): a step took 0.02 s with a few
+  thousand waiting, 0.065 s with 200,000, 0.1 s with 500,000 (`STEP_S_PER_QUEUED`); the
+  close 0.41 s with 244,510 and 0.66 s with 500,696 (`CLOSE_S_PER_QUEUED`). `MAX_QUEUED` keeps
+  the two under `STOP_WAIT`, so that a SIGTERM ends a run within a second. Steps of a second
+  and more came from demand beyond the bounds: 2.2 s for one step at 27,500 vehicles a second
+  (`--scale 30000`), tens of seconds at 91,700.
+- Up to about 3,000 vehicles a second SUMO loads what the flows ask (`--scale 3000` on
+  highway_merge: 28,373 loaded in 10 s for 27,500 asked); at 5,000 a second it loaded 7,500 to
+  8,400 a second, so the estimates below would understate the queue: `MAX_DEMAND`.
 - Below its `--scale 1` demand a bundled network's vehicles leave as fast as they come (the
   1,000-event soak of docs/reliability.md ran 4 h simulated in flat memory, about 15 KiB an event
   for the files' footers): only the demand beyond it is counted as queueing.
@@ -36,8 +43,17 @@ from pathlib import Path
 
 BYTES_PER_VEHICLE = 3_200
 """Memory of one loaded SUMO vehicle (B), departed or still waiting to enter."""
-MAX_DEMAND = 5_000.0
-"""Vehicles a second of demand (after `--scale`) beyond which a SUMO step may take a second."""
+MAX_DEMAND = 3_000.0
+"""Vehicles a second of demand (after `--scale`) up to which SUMO loads what the flows ask."""
+STEP_S_PER_QUEUED = 0.17e-6
+"""Seconds a SUMO step takes per vehicle waiting in its insertion queue (measured here)."""
+CLOSE_S_PER_QUEUED = 1.7e-6
+"""Seconds SUMO's close (freeing its vehicles) takes per waiting vehicle (measured here)."""
+STOP_WAIT = 0.6
+"""Seconds a stop signal may wait for the step in hand and SUMO's close: with the rest of a
+stop (the files' end, 0.1-0.3 s here) a SIGTERM ends a run within a second."""
+MAX_QUEUED = int(STOP_WAIT / (STEP_S_PER_QUEUED + CLOSE_S_PER_QUEUED))
+"""Vehicles a run may leave waiting to enter the network (about 320,000)."""
 MAX_DURATION = 86_400.0
 """The longest run in simulated seconds: a day, the bundled route files' flows end there."""
 BYTES_PER_EVENT = 80_000
@@ -174,10 +190,9 @@ def check_run(
     if rate > MAX_DEMAND:
         raise BoundsError(
             f"--scale {scale:g} asks SUMO for {_count(rate)} vehicles a second on {net} "
-            f"({base:.3g} at --scale 1), more than {MAX_DEMAND:,.0f}: its steps would take "
-            "seconds each (a signal waits for a step) while its insertion queue grows; use at "
-            "most --scale "
-            f"{MAX_DEMAND / max(base, 1e-9):.4g}"
+            f"({base:.3g} at --scale 1), more than {MAX_DEMAND:,.0f}: SUMO then loads more "
+            "than its flows say and its insertion queue grows past what a stop can wait for; "
+            f"use at most --scale {MAX_DEMAND / max(base, 1e-9):.4g}"
         )
     if hazards is not None:
         check_disk(hazards, out)
@@ -187,7 +202,17 @@ def check_run(
         horizon = hazards * SIM_S_PER_EVENT
     # The network carries its --scale 1 demand (no queue grows there, docs/reliability.md's
     # soak); what a larger scale asks beyond it is taken to wait in SUMO's insertion queue.
-    queued = max(rate - base, 0.0) * horizon
+    excess = max(rate - base, 0.0)
+    queued = excess * horizon
+    if queued > MAX_QUEUED:
+        wait = queued * (STEP_S_PER_QUEUED + CLOSE_S_PER_QUEUED)
+        raise BoundsError(
+            f"--scale {scale:g} over {horizon:,.0f} s simulated on {net} queues up to "
+            f"{_count(queued)} vehicles beyond what its roads carry at --scale 1, more than "
+            f"{MAX_QUEUED:,}: a stop signal would wait about {wait:.3g} s for SUMO's step and "
+            f"close; use at most --scale {1 + MAX_QUEUED / (horizon * max(base, 1e-9)):.4g} "
+            "for this length of run"
+        )
     worst = queued * BYTES_PER_VEHICLE + (hazards or 0) * BYTES_PER_EVENT_IN_MEMORY
     available = memory_available()
     if worst > MEMORY_SHARE * available:
