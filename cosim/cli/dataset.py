@@ -61,7 +61,7 @@ def dataset_command(
     dataset is the same whichever backend and worker count made it. A folder made with other
     --nets, --holdout-net, --seed, --events-per-shard, --targets or --drivers is refused.
     """
-    from cosim.bounds import BoundsError, check_disk
+    from cosim.bounds import BoundsError
     from cosim.dataset import DatasetConfig, build
 
     names = [n.strip() for n in nets.split(",") if n.strip()]
@@ -76,10 +76,6 @@ def dataset_command(
             targets=targets, holdout_net=holdout_net, drivers=drivers.value,
         )  # fmt: skip
     except ValueError as err:  # no network named (`--nets ,`)
-        fail(str(err), 2)
-    try:
-        check_disk(events, out)
-    except BoundsError as err:
         fail(str(err), 2)
     with progress_bar(
         "dataset",
@@ -98,6 +94,8 @@ def dataset_command(
                 config, out, backend=backend.value, workers=workers, address=address,
                 progress=progress, notice=bar.print,
             )  # fmt: skip
+        except BoundsError as err:  # the events left would not fit the disk
+            fail(str(err), 2)
         except RuntimeError as err:
             fail(str(err))
         except OSError as err:  # a full disk while writing checksums or the manifest

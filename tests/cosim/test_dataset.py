@@ -145,7 +145,7 @@ def crashing_python(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, seeds: list
     wrapper = tmp_path / "python"
     wrapper.write_text(CRASHING_PYTHON.format(python=sys.executable))
     wrapper.chmod(0o755)
-    monkeypatch.setattr("cosim.dataset.sys.executable", str(wrapper))
+    monkeypatch.setattr("cosim.dataset.shards.sys.executable", str(wrapper))
     monkeypatch.setenv("CRASH_ON", ",".join(map(str, seeds)))
 
 

@@ -30,18 +30,19 @@ TABLES = ("events.parquet", "tracks.parquet", "lanes.parquet")
 
 KILLING_CLI = """
 import json, os, signal, sys
-import cosim.dataset as d
+import cosim.dataset.builder as d
+import cosim.dataset.shards as shards
 from cosim.cli import main
 
 point = sys.argv.pop(1)
 if point == "after_rename":
-    run_shard = d.run_shard
+    run_shard = shards.run_shard
 
     def run_shard_then_die(*args, **kwargs):
         run_shard(*args, **kwargs)
         os.kill(os.getpid(), signal.SIGKILL)
 
-    d.run_shard = run_shard_then_die
+    shards.run_shard = run_shard_then_die
 elif point == "in_manifest":
     write = d.write_json_atomic
 
