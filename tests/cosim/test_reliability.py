@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import signal
 import subprocess
 import sys
 import time
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -374,8 +376,6 @@ def tiny_disk(tmp_path: Path) -> Iterator[Path]:
 
 def fill(disk: Path, leave: int) -> None:
     """Fill the file system of `disk` but `leave` bytes (about: whole blocks)."""
-    import os
-
     free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
     (disk / "filler").write_bytes(b"\0" * max(free - leave, 0))
 
@@ -423,18 +423,79 @@ def catches(pid: int, signum: int) -> bool:
     return False
 
 
-def test_ctrl_c_while_the_command_line_loads_is_one_line(tmp_path: Path) -> None:
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        proc = popen_cosim("nets", sig=sig)
-        # Python catches no SIGTERM of its own: once it is caught, `cosim/__main__.py` has
-        # begun, and the command line (typer, rich: 0.3-1 s here) is still loading.
-        deadline = time.time() + 30
-        while proc.poll() is None and not catches(proc.pid, signal.SIGTERM):
-            assert time.time() < deadline
-            time.sleep(0.002)
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=30)
+# pip's wrapper of a `[project.scripts]` entry point: the installed `cosim` command
+# (`PipScriptMaker.script_template`, pip/_internal/operations/install/wheel.py).
+CONSOLE_SCRIPT = """import sys
+from {module} import {func}
+if __name__ == '__main__':
+    sys.argv[0] = sys.argv[0].removesuffix('.exe')
+    sys.exit({func}())
+"""
+
+
+def console_script(folder: Path) -> Path:
+    """The `cosim` script pip installs from this checkout's pyproject.toml, in `folder`."""
+    entry = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]["cosim"]
+    module, func = entry.split(":")
+    script = folder / "cosim"
+    script.write_text(f"#!{sys.executable}\n" + CONSOLE_SCRIPT.format(module=module, func=func))
+    script.chmod(0o755)
+    return script
+
+
+def entry_points(folder: Path) -> dict[str, list[str]]:
+    """The two ways the command starts: `python -m cosim` and the installed script."""
+    return {"python -m cosim": [sys.executable, "-m", "cosim"],
+            "cosim script": [str(console_script(folder))]}  # fmt: skip
+
+
+def signalled(cmd: list[str], sig: int, after: float = 0.0) -> subprocess.CompletedProcess[str]:
+    """`cmd nets`, sent `sig` `after` s once `cosim`'s first line has run (its handler is set).
+
+    Python catches no SIGTERM of its own: once SIGTERM is caught, `cosim.__main__.main` has
+    begun, and the command line (typer, rich: 0.3-1 s here) is still loading. Before it,
+    Python itself starts (docs/reliability.md: what a Ctrl-C does there).
+    """
+    proc = subprocess.Popen(
+        [*cmd, "nets"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},  # this checkout, not an installed one
+        preexec_fn=lambda: default_disposition(sig),
+    )  # fmt: skip
+    deadline = time.time() + 30
+    while proc.poll() is None and not catches(proc.pid, signal.SIGTERM):
+        assert time.time() < deadline
+        time.sleep(0.001)
+    time.sleep(after)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_while_the_command_line_loads_is_one_line(tmp_path: Path, sig: int) -> None:
+    for name, cmd in entry_points(tmp_path).items():
+        proc = signalled(cmd, sig)
+        print(f"{name}: [exit {proc.returncode}] {proc.stderr.strip()}")
         # 0: a fast machine had finished; otherwise the stop, in one line.
-        assert proc.returncode in (0, 128 + sig), err
-        assert "Traceback" not in err and len(error_lines(err)) <= 1, err
-        print(f"[exit {proc.returncode}] {err.strip()}")
+        assert proc.returncode in (0, 128 + sig), (name, proc.stderr)
+        assert "Traceback" not in proc.stderr and len(error_lines(proc.stderr)) <= 1, name
+        if proc.returncode:
+            assert error_lines(proc.stderr) == [
+                f"stopped by {signal.Signals(sig).name}: before the command began; nothing written"
+            ]
+
+
+@pytest.mark.slow
+def test_ctrl_c_at_any_moment_of_the_start_is_never_a_traceback(tmp_path: Path) -> None:
+    # SIGINT from cosim's first line on, through the import of the command line, to the end
+    # of `cosim nets`: each is a stop in one line (130) or, sent after it ended, nothing (0).
+    seen: dict[str, set[int]] = {}
+    for name, cmd in entry_points(tmp_path).items():
+        for after in [0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5, 0.8, 1.2]:
+            proc = signalled(cmd, signal.SIGINT, after)
+            assert proc.returncode in (130, 0), (name, after, proc.stderr)
+            assert "Traceback" not in proc.stderr, (name, after, proc.stderr)
+            assert len(error_lines(proc.stderr)) <= 1, (name, after, proc.stderr)
+            seen.setdefault(name, set()).add(proc.returncode)
+    print(seen)
+    assert all(130 in codes for codes in seen.values()), seen  # the start was hit
