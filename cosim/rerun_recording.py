@@ -135,7 +135,11 @@ class RerunRecording:
         self.path = path
         self._tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         self.rec = rr.RecordingStream("cosim", recording_id=name)
-        self.rec.save(self._tmp, default_blueprint=blueprint())
+        try:
+            self.rec.save(self._tmp, default_blueprint=blueprint())
+        except RuntimeError as err:  # Rerun's own error: a full disk, a folder not writable
+            self._tmp.unlink(missing_ok=True)
+            raise self._unwritable(err) from None
         self._open = True
         self.flush_every = flush_every
         self.trails = HistoryBuffer(TRAIL_FRAMES)
@@ -405,9 +409,26 @@ class RerunRecording:
         """
         if self._open:
             self._open = False
-            self.flush()
-            self.rec.flush()
-            self.rec.disconnect()
+            try:
+                self.flush()
+                self.rec.flush()
+            except RuntimeError as err:  # its file writer stopped: "shut down prematurely"
+                raise self._unwritable(err) from None
+            finally:
+                self.rec.disconnect()
+
+    def _unwritable(self, err: RuntimeError) -> OSError:
+        """Rerun's failure to write the file as an `OSError` naming it and the space left.
+
+        Rerun raises `RuntimeError` for a write that failed, and on a full disk the cause
+        (`No space left on device`) is only in its own log: the bytes free say it.
+        """
+        try:
+            stat = os.statvfs(self._tmp.parent)
+            free = f"; {stat.f_bavail * stat.f_frsize:,} bytes free there"
+        except OSError:
+            free = ""
+        return OSError(f"{self.path}: could not write the recording (Rerun: {err}{free})")
 
     def publish(self) -> None:
         """Finish the file if need be and rename it to `path`, once it reads back complete.

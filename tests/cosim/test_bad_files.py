@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pyarrow as pa
@@ -174,30 +175,85 @@ def test_a_file_size_limit_mid_run_is_a_clear_error(tmp_path: Path) -> None:
     assert not out.exists() and not list(tmp_path.iterdir())  # no temporary, no lock left
 
 
+def free_bytes(folder: Path) -> int:
+    """Bytes free on the file system of `folder`."""
+    stat = os.statvfs(folder)
+    return stat.f_bavail * stat.f_frsize
+
+
+DISK_DS = ["--nets", "highway_merge", "--events-per-shard", "2", "--workers", "1"]
+
+
 @pytest.fixture
-def small_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 180 kB tmpfs: room for one 2-event shard of highway_merge (~120 kB), not two."""
-    yield from tmpfs(tmp_path / "disk", "180k")
+def disk_for_two_shards(tmp_path: Path) -> Iterator[Path]:
+    """A 300 kB tmpfs: two 2-event shards of highway_merge fit (~120 kB each)."""
+    yield from tmpfs(tmp_path / "disk", "300k")
 
 
 @pytest.mark.slow
-def test_a_disk_that_fills_during_a_dataset_keeps_the_shards_before(small_disk: Path) -> None:
-    out = small_disk / "ds"
-    # The command refuses it up front, from its estimate of the events' size (cosim.bounds).
-    proc = run_cli("dataset", "--out", str(out), "--nets", "highway_merge", "--events", "4",
-                   "--events-per-shard", "2", "--workers", "1")  # fmt: skip
-    assert proc.returncode == 2 and "free" in error_line(proc.stderr)
-    assert not out.exists() or not any(out.iterdir())
-    # The library's build has no such estimate: the second shard finds the disk full (or
-    # `cosim run` refuses it from its own estimate), and the shards before stay.
+def test_the_disk_check_counts_the_whole_build_and_a_rerun_only_what_is_left(
+    disk_for_two_shards: Path,
+) -> None:
+    out = disk_for_two_shards / "ds"
+    # All 4 events are counted (320 kB, the disk has 300), not only the first shard's.
+    proc = run_cli("dataset", "--out", str(out), "--events", "4", *DISK_DS)
+    assert "4 events take about 320 kB" in error_line(proc.stderr) and proc.returncode == 2
+    assert not out.exists()
+    proc = run_cli("dataset", "--out", str(out), "--events", "2", *DISK_DS)
+    assert proc.returncode == 0, proc.stderr
+    # Extended to 4: what is left is the second shard (160 kB, about 180 kB free), which
+    # fits; counting the whole build again (320 kB) would refuse it.
+    left = free_bytes(disk_for_two_shards)
+    assert 160_000 < left < 320_000, left
+    proc = run_cli("dataset", "--out", str(out), "--events", "4", *DISK_DS)
+    assert proc.returncode == 0, proc.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert [s["path"] for s in manifest["shards"]] == ["shard_0000", "shard_0001"]
+    assert not list(out.glob(".*.tmp"))
+
+
+@pytest.mark.slow
+def test_a_disk_that_fills_during_a_dataset_keeps_the_shards_before(
+    disk_for_two_shards: Path,
+) -> None:
+    disk, out = disk_for_two_shards, disk_for_two_shards / "ds"
+    proc = run_cli("dataset", "--out", str(out), "--events", "2", *DISK_DS)
+    assert proc.returncode == 0, proc.stderr
+    # Extended to 4 events: the estimate passes (160 kB left, about 180 kB free); the disk
+    # then fills while the second shard runs (another writer takes what is free), and it
+    # finds the disk full (or its `cosim run` refuses it from its own estimate).
     config = DatasetConfig(("highway_merge",), 4, events_per_shard=2)
-    with pytest.raises(DatasetError, match=r"shard_0001.*(No space left on device|kB free)"):
-        build(config, out, workers=1)
+    with ThreadPoolExecutor(1) as pool:
+        building = pool.submit(build, config, out, workers=1)
+        wait_for_file(out, ".shard_0001.tmp")
+        (disk / "filler").write_bytes(b"\0" * free_bytes(disk))
+        with pytest.raises(DatasetError, match=r"shard_0001.*(No space left|kB free)"):
+            building.result(timeout=300)
     assert shard_problem(out / "shard_0000") is None  # complete, checksums verified
     assert not (out / "shard_0001").exists() and not (out / "manifest.json").exists()
     assert not list(out.glob(".*.tmp"))  # the failed shard's files are gone: space freed
     assert json.loads((out / "shard_0000" / "run.json").read_text())["summary"]["events"] == 2
-    assert os.statvfs(small_disk).f_bfree > 0
+
+
+@pytest.mark.slow
+def test_a_full_disk_during_record_is_one_error_line_and_leaves_no_temporary(
+    tmp_path: Path,
+) -> None:
+    disk = next(tmpfs(tmp_path / "disk", "2m"))
+    try:
+        (disk / "filler").write_bytes(b"\0" * (free_bytes(disk) - 300_000))
+        rrd = disk / "x.rrd"
+        proc = run_cli("record", "--net", "ring_merge", "--hazards", "1", "--predictor", "cv",
+                       "--out", str(rrd))  # fmt: skip
+        print(proc.stderr)  # for docs/reliability.md
+        assert proc.returncode == 1, proc.stderr
+        assert "Traceback" not in proc.stderr
+        last = error_line(proc.stderr)
+        assert last.startswith("error: ") and f"{rrd}: could not write the recording" in last
+        assert "0 bytes free there" in last
+        assert sorted(p.name for p in disk.iterdir()) == ["filler"]  # no temporary
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
 @pytest.fixture(scope="module")
