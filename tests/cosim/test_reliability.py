@@ -234,9 +234,10 @@ def test_sigterm_in_heavy_steps_stops_the_run_after_the_step(tmp_path: Path) -> 
     doc = json.loads((out / "run.json").read_text())
     assert doc["summary"]["interrupted"] is True and doc["summary"]["simulated_time"] < 60
     # The loop stops after the step it is in (a tenth of a second or so); SUMO's close, which
-    # frees its queue of waiting vehicles, and the files' end follow: 3.2 s in all here.
+    # frees its queue of waiting vehicles, the files' end and the exit follow (Python's own
+    # teardown skipped: `cosim.cli.common.quick_exit`): 0.3-1.3 s here, on a shared machine.
     print(f"SIGTERM to exit: {took:.2f} s at {doc['summary']['simulated_time']:.1f} s simulated")
-    assert took < 10.0, took
+    assert took < 2.0, took
 
 
 # --- one writer per output ------------------------------------------------------------------
@@ -299,8 +300,12 @@ def test_output_folder_publishes_whole_or_leaves_the_earlier_one(tmp_path: Path)
         (["run", "--net", "highway_merge", "--duration", "30", "--scale", "1e300"],
          "vehicles a second"),
         (["run", "--net", "highway_merge", "--duration", "inf"], "--duration inf: at most"),
-        (["run", "--net", "highway_merge", "--scale", "5000", "--duration", "86400"],
-         "of memory;"),
+        (["run", "--net", "highway_merge", "--scale", "3000", "--duration", "86400"],
+         "a stop signal would wait about"),
+        (["run", "--net", "highway_merge", "--scale", "3000", "--duration", "600"],
+         "1,649,451 vehicles beyond what its roads carry"),
+        (["run", "--net", "highway_merge", "--scale", "3300", "--duration", "10"],
+         "more than 3,000"),
         (["run", "--net", "ring_merge", "--hazards", "100000000000"], "TB (80 kB an event)"),
         (["dataset", "--events", "100000000000"], "TB (80 kB an event)"),
     ],
@@ -313,6 +318,20 @@ def test_sizes_that_cannot_fit_are_refused_at_once(
     assert says in one_error(proc, 2)
     assert not list(tmp_path.iterdir())  # nothing written
     assert time.perf_counter() - t0 < 30  # refused, not simulated
+
+
+def test_the_memory_of_a_queue_is_checked_against_what_is_available(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from cosim import bounds
+
+    routes = nets.bundled("highway_merge").route_files
+    # 2,749 vehicles a second beyond --scale 1 for 60 s: 164,945 waiting, within MAX_QUEUED;
+    # about 528 MB of memory, refused where only 1 GB is available (half may be planned).
+    bounds.check_run("highway_merge", routes, 3000, 60, None, tmp_path)
+    monkeypatch.setattr(bounds, "memory_available", lambda: 1_000_000_000)
+    with pytest.raises(bounds.BoundsError, match="about 528 MB of memory; 1 GB is available"):
+        bounds.check_run("highway_merge", routes, 3000, 60, None, tmp_path)
 
 
 def test_demand_of_the_bundled_nets_is_read_from_their_flows() -> None:
