@@ -182,8 +182,12 @@ def run_shard(
         else:
             why = (proc.stderr.strip().splitlines() or ["no output"])[-1].removeprefix("error: ")
         raise DatasetError(f"shard {shard.path} ({shard.net}, seed {seed}) failed: {why}")
-    write_json_atomic(tmp / CHECKSUMS, shard_checksums(tmp))
-    sync_folder(tmp)  # the shard's files were fsynced as they were renamed into `tmp`
+    try:
+        write_json_atomic(tmp / CHECKSUMS, shard_checksums(tmp))
+        sync_folder(tmp)  # the shard's files were fsynced as they were renamed into `tmp`
+    except OSError as err:  # a full disk after the run: no half-made shard left behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise DatasetError(f"shard {shard.path}: could not write its {CHECKSUMS} ({err})") from None
     os.replace(tmp, final)
     sync_folder(out)
     return final

@@ -14,11 +14,13 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 
 import pyarrow as pa
 import pytest
 
+from cosim.bounds import BoundsError
 from cosim.dataset import DatasetConfig, DatasetError, build, shard_problem
 from predictor.contract.tables import EVENTS, AtomicParquetWriter
 from tests.conftest import ROOT, run_cli, tmpfs, wait_for_file
@@ -186,30 +188,49 @@ DISK_DS = ["--nets", "highway_merge", "--events-per-shard", "2", "--workers", "1
 
 @pytest.fixture
 def disk_for_two_shards(tmp_path: Path) -> Iterator[Path]:
-    """A 300 kB tmpfs: two 2-event shards of highway_merge fit (~120 kB each)."""
-    yield from tmpfs(tmp_path / "disk", "300k")
+    """A 400 kB tmpfs: two 2-event shards of highway_merge fit (120-150 kB each)."""
+    yield from tmpfs(tmp_path / "disk", "400k")
 
 
 @pytest.mark.slow
 def test_the_disk_check_counts_the_whole_build_and_a_rerun_only_what_is_left(
-    disk_for_two_shards: Path,
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    out = disk_for_two_shards / "ds"
-    # All 4 events are counted (320 kB, the disk has 300), not only the first shard's.
-    proc = run_cli("dataset", "--out", str(out), "--events", "4", *DISK_DS)
-    assert "4 events take about 320 kB" in error_line(proc.stderr) and proc.returncode == 2
-    assert not out.exists()
-    proc = run_cli("dataset", "--out", str(out), "--events", "2", *DISK_DS)
-    assert proc.returncode == 0, proc.stderr
-    # Extended to 4: what is left is the second shard (160 kB, about 180 kB free), which
-    # fits; counting the whole build again (320 kB) would refuse it.
-    left = free_bytes(disk_for_two_shards)
-    assert 160_000 < left < 320_000, left
-    proc = run_cli("dataset", "--out", str(out), "--events", "4", *DISK_DS)
-    assert proc.returncode == 0, proc.stderr
-    manifest = json.loads((out / "manifest.json").read_text())
-    assert [s["path"] for s in manifest["shards"]] == ["shard_0000", "shard_0001"]
-    assert not list(out.glob(".*.tmp"))
+    disk = next(tmpfs(tmp_path / "disk", "300k"))
+    try:  # all 6 events are counted (480 kB; the disk has 300), not only the first shard's
+        out = disk / "ds"
+        proc = run_cli("dataset", "--out", str(out), "--events", "6", *DISK_DS)
+        assert "6 events take about 480 kB" in error_line(proc.stderr) and proc.returncode == 2
+        assert not out.exists()
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+    # A rerun counts what is left: the build's own figures, the disk check stopping it.
+    out = tmp_path / "ds"
+    build(DatasetConfig(("ring_merge",), 1, events_per_shard=1), out, workers=1)
+    before = sorted(p.name for p in out.iterdir())
+    counted: list[int] = []
+
+    def refuse(events: int, where: Path) -> None:
+        counted.append(events)
+        raise BoundsError("counted")
+
+    monkeypatch.setattr("cosim.dataset.builder.check_disk", refuse)
+    with pytest.raises(BoundsError):
+        build(DatasetConfig(("ring_merge",), 3, events_per_shard=1), out, workers=1)
+    assert counted == [2]  # before the plan: 3 less the 1 the folder may hold
+    monkeypatch.setattr("cosim.dataset.builder.check_disk", lambda e, w: counted.append(e))
+    monkeypatch.setattr("cosim.dataset.builder.shard_executor", refuse_to_run)
+    with pytest.raises(BoundsError):
+        build(DatasetConfig(("ring_merge",), 3, events_per_shard=1), out, workers=1)
+    assert counted == [2, 2, 2]  # and, exactly, the 2 shards left to simulate
+    assert sorted(p.name for p in out.iterdir()) == before  # nothing simulated or removed
+
+
+@contextmanager
+def refuse_to_run(*args: object) -> Iterator[None]:
+    """Stands in for `shard_executor`: the test stops the build before any shard runs."""
+    raise BoundsError("stopped before the shards")
+    yield
 
 
 @pytest.mark.slow
@@ -219,18 +240,19 @@ def test_a_disk_that_fills_during_a_dataset_keeps_the_shards_before(
     disk, out = disk_for_two_shards, disk_for_two_shards / "ds"
     proc = run_cli("dataset", "--out", str(out), "--events", "2", *DISK_DS)
     assert proc.returncode == 0, proc.stderr
-    # Extended to 4 events: the estimate passes (160 kB left, about 180 kB free); the disk
-    # then fills while the second shard runs (another writer takes what is free), and it
-    # finds the disk full (or its `cosim run` refuses it from its own estimate).
+    # Extended to 4 events: the estimate passes (160 kB left); the disk then fills while the
+    # second shard's run writes (another writer takes what is free), and the shard fails.
     config = DatasetConfig(("highway_merge",), 4, events_per_shard=2)
     with ThreadPoolExecutor(1) as pool:
         building = pool.submit(build, config, out, workers=1)
-        wait_for_file(out, ".shard_0001.tmp")
+        wait_for_file(out, "..shard_0001.tmp.*.tmp/lanes.parquet")
         (disk / "filler").write_bytes(b"\0" * free_bytes(disk))
         with pytest.raises(DatasetError, match=r"shard_0001.*(No space left|kB free)"):
             building.result(timeout=300)
     assert shard_problem(out / "shard_0000") is None  # complete, checksums verified
-    assert not (out / "shard_0001").exists() and not (out / "manifest.json").exists()
+    assert not (out / "shard_0001").exists()
+    # The manifest is still the complete 2-event dataset's: the extension never finished.
+    assert json.loads((out / "manifest.json").read_text())["events"] == 2
     assert not list(out.glob(".*.tmp"))  # the failed shard's files are gone: space freed
     assert json.loads((out / "shard_0000" / "run.json").read_text())["summary"]["events"] == 2
 
