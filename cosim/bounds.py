@@ -14,8 +14,9 @@ kernel's OOM killer. The figures below were measured on the project's 2-core mac
   vehicles waiting in the insertion queue (`cosim run --net highway_merge --scale 5450`, libsumo
   timed directly: `python -m tools.stop_time`): a step took 0.02 s with a few
   thousand waiting, 0.065 s with 200,000, 0.1 s with 500,000 (`STEP_S_PER_QUEUED`); the
-  close 0.41 s with 244,510 and 0.66 s with 500,696 (`CLOSE_S_PER_QUEUED`). `MAX_QUEUED` keeps
-  the two under `STOP_WAIT`, so that a SIGTERM ends a run within a second. Steps of a second
+  close 0.41 s with 244,510 and 0.66 s with 500,696, and 0.39 s with about 112,000 in a
+  `cosim run` on the busy machine (`CLOSE_S_PER_QUEUED`). `MAX_QUEUED` keeps the two under
+  `STOP_WAIT`, so that a SIGTERM ends a run within a second. Steps of a second
   and more came from demand beyond the bounds: 2.2 s for one step at 27,500 vehicles a second
   (`--scale 30000`), tens of seconds at 91,700.
 - Up to about 3,000 vehicles a second SUMO loads what the flows ask (`--scale 3000` on
@@ -47,13 +48,16 @@ MAX_DEMAND = 3_000.0
 """Vehicles a second of demand (after `--scale`) up to which SUMO loads what the flows ask."""
 STEP_S_PER_QUEUED = 0.17e-6
 """Seconds a SUMO step takes per vehicle waiting in its insertion queue (measured here)."""
-CLOSE_S_PER_QUEUED = 1.7e-6
-"""Seconds SUMO's close (freeing its vehicles) takes per waiting vehicle (measured here)."""
-STOP_WAIT = 0.6
-"""Seconds a stop signal may wait for the step in hand and SUMO's close: with the rest of a
-stop (the files' end, 0.1-0.3 s here) a SIGTERM ends a run within a second."""
+CLOSE_S_PER_QUEUED = 3.4e-6
+"""Seconds SUMO's close (freeing its vehicles) takes per waiting vehicle: the slowest measured
+here, with the machine's two cores busy (1.3-1.7 us when one was free)."""
+STOP_WAIT = 0.4
+"""Seconds a stop signal may wait for the step in hand and SUMO's close: the rest of a stop
+(the trajectory file's last row group, up to 0.3 s; run.json and the folder's publication;
+the process's exit, about 0.2 s) takes up to 0.55 s here, so that a SIGTERM ends a run
+within a second."""
 MAX_QUEUED = int(STOP_WAIT / (STEP_S_PER_QUEUED + CLOSE_S_PER_QUEUED))
-"""Vehicles a run may leave waiting to enter the network (about 320,000)."""
+"""Vehicles a run may leave waiting to enter the network (about 112,000)."""
 MAX_DURATION = 86_400.0
 """The longest run in simulated seconds: a day, the bundled route files' flows end there."""
 BYTES_PER_EVENT = 80_000

@@ -219,10 +219,11 @@ def test_a_killed_overwrite_leaves_the_earlier_run_and_the_next_run_cleans_up(
 
 @pytest.mark.slow
 def test_sigterm_in_heavy_steps_stops_the_run_after_the_step(tmp_path: Path) -> None:
-    # highway_merge at --scale 3000: 2,750 vehicles a second of demand, within the bounds;
-    # SUMO's steps take a tenth of a second and more, and its insertion queue grows.
+    # highway_merge at --scale 3000 for 40 s: 2,750 vehicles a second of demand and about
+    # 110,000 left waiting by the end, within the bounds (`cosim.bounds.MAX_QUEUED`); SUMO's
+    # steps take some hundredths of a second, and its insertion queue grows.
     out = tmp_path / "o"
-    proc = popen_cosim("run", "--net", "highway_merge", "--scale", "3000", "--duration", "60",
+    proc = popen_cosim("run", "--net", "highway_merge", "--scale", "3000", "--duration", "40",
                        "--out", str(out))  # fmt: skip
     wait_for_file(tmp_path, ".o.*.tmp/lanes.parquet", proc=proc)  # SUMO starts next
     time.sleep(5.0)  # into the heavy steps
@@ -232,7 +233,7 @@ def test_sigterm_in_heavy_steps_stops_the_run_after_the_step(tmp_path: Path) -> 
     took = time.perf_counter() - t0
     assert proc.returncode == 143, err
     doc = json.loads((out / "run.json").read_text())
-    assert doc["summary"]["interrupted"] is True and doc["summary"]["simulated_time"] < 60
+    assert doc["summary"]["interrupted"] is True and doc["summary"]["simulated_time"] < 40
     # The loop stops after the step it is in (a tenth of a second or so); SUMO's close, which
     # frees its queue of waiting vehicles, the files' end and the exit follow (Python's own
     # teardown skipped: `cosim.cli.common.quick_exit`): 0.3-1.3 s here, on a shared machine.
@@ -303,7 +304,7 @@ def test_output_folder_publishes_whole_or_leaves_the_earlier_one(tmp_path: Path)
         (["run", "--net", "highway_merge", "--scale", "3000", "--duration", "86400"],
          "a stop signal would wait about"),
         (["run", "--net", "highway_merge", "--scale", "3000", "--duration", "600"],
-         "1,649,451 vehicles beyond what its roads carry"),
+         "1,649,451 vehicles beyond what its roads carry at --scale 1, more than 112,044"),
         (["run", "--net", "highway_merge", "--scale", "3300", "--duration", "10"],
          "more than 3,000"),
         (["run", "--net", "ring_merge", "--hazards", "100000000000"], "TB (80 kB an event)"),
@@ -326,12 +327,12 @@ def test_the_memory_of_a_queue_is_checked_against_what_is_available(
     from cosim import bounds
 
     routes = nets.bundled("highway_merge").route_files
-    # 2,749 vehicles a second beyond --scale 1 for 60 s: 164,945 waiting, within MAX_QUEUED;
-    # about 528 MB of memory, refused where only 1 GB is available (half may be planned).
-    bounds.check_run("highway_merge", routes, 3000, 60, None, tmp_path)
-    monkeypatch.setattr(bounds, "memory_available", lambda: 1_000_000_000)
-    with pytest.raises(bounds.BoundsError, match="about 528 MB of memory; 1 GB is available"):
-        bounds.check_run("highway_merge", routes, 3000, 60, None, tmp_path)
+    # 2,749 vehicles a second beyond --scale 1 for 40 s: 109,963 waiting, within MAX_QUEUED;
+    # about 352 MB of memory, refused where only 600 MB is available (half may be planned).
+    bounds.check_run("highway_merge", routes, 3000, 40, None, tmp_path)
+    monkeypatch.setattr(bounds, "memory_available", lambda: 600_000_000)
+    with pytest.raises(bounds.BoundsError, match="about 352 MB of memory; 600 MB is available"):
+        bounds.check_run("highway_merge", routes, 3000, 40, None, tmp_path)
 
 
 def test_demand_of_the_bundled_nets_is_read_from_their_flows() -> None:
