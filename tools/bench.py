@@ -33,7 +33,10 @@ from tools.benchdoc import write_section
 
 BENCHES: dict[str, tuple[list[str], list[str]]] = {
     "loop": (["--duration", "300", "--repeat", "3"], ["--duration", "20", "--repeat", "1"]),
-    "events": (["--hazards", "100", "--targets", "8", "--drivers", "v3,v2"], ["--hazards", "4", "--targets", "8"]),
+    "events": (
+        ["--hazards", "100", "--targets", "8", "--drivers", "v3,v2"],
+        ["--hazards", "4", "--targets", "8"],
+    ),
     "risk": ([], []),
     "train": ([], ["--steps", "3", "--batch-size", "8"]),
     "inference": ([], ["--repeat", "10"]),
