@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from cosim.drivers import DEFAULT_DRIVERS, POPULATIONS
-from tools.benchdoc import write_figures, write_section
+from tools.benchdoc import this_command, write_figures, write_section
 
 PAPER_EVENTS, PAPER_HOURS = 1879, 22.5
 
@@ -117,7 +117,7 @@ def main() -> None:
         write_section(
             "events",
             "Hazard events per core-hour",
-            " ".join(["python -m tools.bench_events", *sys.argv[1:]]),
+            this_command("tools.bench_events"),
             body,
         )
     print(body)

@@ -21,7 +21,7 @@ from pathlib import Path
 from cosim import nets
 from cosim.simulation import sumo_binary
 from cosim.sumo_options import sumo_args
-from tools.benchdoc import write_figures, write_section
+from tools.benchdoc import this_command, write_figures, write_section
 
 
 def timed(cmd: list[str]) -> float:
@@ -92,7 +92,7 @@ def main() -> None:
         write_section(
             "loop",
             "Stepping loop with recording vs bare SUMO",
-            " ".join(["python -m tools.bench_loop", *sys.argv[1:]]),
+            this_command("tools.bench_loop"),
             body,
         )
 

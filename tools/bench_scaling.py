@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.benchdoc import DOC, write_section
+from tools.benchdoc import DOC, this_command, write_section
 
 PNG = DOC.parent / "scaling.png"
 DT = 0.05  # s, 20 Hz
@@ -520,7 +520,7 @@ def main() -> None:
     print(body)
     if not args.no_doc:
         plot(vehicles, targets, workers)
-        command = " ".join(["python -m tools.bench_scaling", *sys.argv[1:]])
+        command = this_command("tools.bench_scaling")
         write_section("scaling", "How cost grows", command, body)
     else:
         print("(--no-doc: docs/ and docs/scaling.png untouched)")

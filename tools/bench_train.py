@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -43,7 +42,7 @@ from predictor.build import TrainableModel, build_model
 from predictor.config import model_config
 from predictor.samples import Samples, bucketed_batches, load_samples
 from tools.bench_inference import make_run
-from tools.benchdoc import write_figures, write_section
+from tools.benchdoc import this_command, write_figures, write_section
 
 WARM_UPS = 3
 
@@ -179,7 +178,7 @@ def main() -> None:
         ],
     )
     if not args.no_doc:
-        command = " ".join(["python -m tools.bench_train", *sys.argv[1:]])
+        command = this_command("tools.bench_train")
         write_section("train", "Training samples per second", command, body)
 
 

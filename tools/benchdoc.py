@@ -11,6 +11,7 @@ import json
 import os
 import platform
 import re
+import sys
 from pathlib import Path
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
@@ -26,6 +27,14 @@ def machine() -> str:
         f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.system()} "
         f"{platform.release()}, Python {platform.python_version()}"
     )
+
+
+def this_command(module: str) -> str:
+    """The command line that ran the tool `module` (`tools.bench_loop`), for `write_section`.
+
+    `python -m module` with the arguments this process was given.
+    """
+    return " ".join([f"python -m {module}", *sys.argv[1:]])
 
 
 def write_figures(path: str | Path | None, rows: list[tuple[str, str, str]]) -> None:

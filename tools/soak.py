@@ -35,7 +35,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from cosim.runner.clearing import JAM_TIMEOUT
-from tools.benchdoc import write_section
+from tools.benchdoc import this_command, write_section
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "reliability.md"
 CONFLICT_TYPES = {"rear_end", "cut_in", "merge"}
@@ -222,7 +222,7 @@ def main() -> None:
     )  # fmt: skip
     body = report(args, figures)
     if not args.no_doc:
-        command = " ".join(["python -m tools.soak", *sys.argv[1:]])
+        command = this_command("tools.soak")
         write_section("soak", "Soak: one long hazard run", command, body, doc=DOC)
     print(body)
     if (figures["rc"] != 0 and not figures["stopped"]) or figures.get("problems"):
