@@ -28,6 +28,24 @@ def run_cli(
     )
 
 
+def popen_cosim(*args: str, sig: int = signal.SIGTERM) -> subprocess.Popen[str]:
+    """A `cosim` process to signal (the signal's default action restored in it)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "cosim", *args],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: default_disposition(sig),
+    )  # fmt: skip
+
+
+def cli_made(factory: pytest.TempPathFactory, name: str, *args: str) -> Path:
+    """What `cosim ARGS --out OUT` made, OUT a new `name` in a fresh temporary folder (for a
+    module's fixture: a run, a dataset, a recording); asserts it succeeded."""
+    out = factory.mktemp(name) / name
+    proc = run_cli(*args, "--out", str(out))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
+
+
 def ring_merge_run(
     out: Path, hazards: int, seed: int, *args: str
 ) -> subprocess.CompletedProcess[str]:

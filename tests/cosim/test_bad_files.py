@@ -20,7 +20,7 @@ import pytest
 
 from cosim.dataset import DatasetConfig, DatasetError, build, shard_problem
 from predictor.contract.tables import EVENTS, AtomicParquetWriter
-from tests.conftest import ROOT, run_cli, tmpfs, wait_for_file
+from tests.conftest import ROOT, cli_made, run_cli, tmpfs, wait_for_file
 
 SOURCES = ("cosim", "predictor", "risk", "tools")
 """The packages whose code runs on users' files (the tests make pickles on purpose)."""
@@ -203,10 +203,8 @@ def test_a_disk_that_fills_during_a_dataset_keeps_the_shards_before(small_disk: 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A real `cosim record` of 1 event on ring_merge, constant-velocity predictions."""
-    rrd = tmp_path_factory.mktemp("recording") / "events.rrd"
-    proc = run_cli("record", "--net", "ring_merge", "--hazards", "1", "--predictor", "cv",
-                   "--out", str(rrd))  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
+    rrd = cli_made(tmp_path_factory, "events.rrd", "record", "--net", "ring_merge",
+                   "--hazards", "1", "--predictor", "cv")  # fmt: skip
     assert not list(rrd.parent.glob(".*")), "a temporary left beside the recording"
     return rrd
 

@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cosim.nets import bundled_names
-from tests.conftest import ROOT, default_disposition, run_cli, wait_for_file
+from tests.conftest import ROOT, popen_cosim, run_cli, wait_for_file
 
 
 def test_nets_lists_every_bundled_network_with_its_description() -> None:
@@ -196,12 +196,8 @@ def test_user_network_gets_generated_traffic(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_ctrl_c_closes_sumo_and_keeps_valid_files(tmp_path: Path) -> None:
     out = tmp_path / "o"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "run", "--net", "ring_merge", "--duration", "3000",
-         "--out", str(out)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: default_disposition(signal.SIGINT),
-    )  # fmt: skip
+    proc = popen_cosim("run", "--net", "ring_merge", "--duration", "3000", "--out", str(out),
+                       sig=signal.SIGINT)  # fmt: skip
     # Interrupt once rows are being written (the first batch of the trajectories file is on
     # disk), not after a fixed time: on a busy machine the start alone can take seconds.
     # The run is written in .o.PID.tmp beside OUT; past the magic bytes:
@@ -222,12 +218,8 @@ def test_sigterm_stops_a_hazard_run_as_ctrl_c_does(tmp_path: Path, command: str)
     out = tmp_path / "o"
     rrd = tmp_path / "events.rrd"
     where = ["--out", str(out)] if command == "run" else ["--out", str(rrd), "--tables", str(out)]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim", command, "--net", "ring_merge", "--hazards", "50",
-         "--predictor", "cv", *where],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: default_disposition(signal.SIGTERM),
-    )  # fmt: skip
+    proc = popen_cosim(command, "--net", "ring_merge", "--hazards", "50", "--predictor", "cv",
+                       *where)  # fmt: skip
     # Stop once the first event's window is in the tracks file (a row group written).
     wait_for_file(tmp_path, ".o.*.tmp/.tracks.parquet.*.tmp", 1000, proc)
     proc.send_signal(signal.SIGTERM)

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from types import ModuleType
@@ -24,7 +22,7 @@ import pytest
 from cosim.nets import bundled
 from predictor.contract.manifest import split_of
 from predictor.contract.tables import LANE_TOPOLOGY_COLUMNS
-from tests.conftest import ROOT, default_disposition, run_cli, wait_for_file
+from tests.conftest import popen_cosim, run_cli, wait_for_file
 
 NETS = ("ring_merge", "urban_intersection")
 # What a reader of av2 expects each SUMO class to be (the classes our nets drive).
@@ -332,12 +330,8 @@ def test_sigterm_midway_leaves_the_earlier_export_as_it_was(dataset: Path, tmp_p
                     "--split", "val")  # fmt: skip
     assert first.returncode == 0, first.stderr
     before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "export", "--format", "av2", "--data", str(dataset),
-         "--out", str(out), "--overwrite"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: default_disposition(signal.SIGTERM),
-    )  # fmt: skip
+    proc = popen_cosim("export", "--format", "av2", "--data", str(dataset), "--out", str(out),
+                       "--overwrite")  # fmt: skip
     wait_for_file(tmp_path, ".o.*.tmp", proc=proc)  # the new export has begun
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)

@@ -23,7 +23,7 @@ import pytest
 from cosim.dataset import shard_problem
 from predictor.contract.files import file_sha256
 from predictor.contract.manifest import CHECKSUMS, SHARD_FILES, shard_file_sha256
-from tests.conftest import ROOT, default_disposition, run_cli, wait_for_file
+from tests.conftest import ROOT, cli_made, popen_cosim, run_cli, wait_for_file
 
 ARGS = ["--nets", "highway_merge", "--events", "3", "--events-per-shard", "1", "--seed", "3"]
 TABLES = ("events.parquet", "tracks.parquet", "lanes.parquet")
@@ -82,10 +82,7 @@ def processes_mentioning(text: str) -> list[int]:
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The same dataset built without interruption, with two workers."""
-    out = tmp_path_factory.mktemp("reference") / "ds"
-    proc = run_cli("dataset", "--out", str(out), *ARGS, "--workers", "2")
-    assert proc.returncode == 0, proc.stderr
-    return out
+    return cli_made(tmp_path_factory, "ds", "dataset", *ARGS, "--workers", "2")
 
 
 @pytest.mark.slow
@@ -159,11 +156,7 @@ def test_sigterm_stops_the_shard_runs_keeps_complete_shards_and_a_rerun_finishes
     reference: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "ds"
-    build = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "dataset", "--out", str(out), *ARGS, "--workers", "1"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: default_disposition(signal.SIGTERM),
-    )  # fmt: skip
+    build = popen_cosim("dataset", "--out", str(out), *ARGS, "--workers", "1")
     wait_for_file(out, "..shard_0001.tmp.*.tmp/lanes.parquet")  # shard 0 done, shard 1 simulating
     time.sleep(random.uniform(0.0, 0.3))
     build.send_signal(signal.SIGTERM)  # to the build only, as `kill PID` does

@@ -24,7 +24,7 @@ from cosim import nets
 from cosim.output_folder import OutputError, OutputFolder, exchange, lock_path
 from predictor.contract.files import LockedError, exclusive_lock
 from predictor.contract.manifest import CLOCK_FIELDS, run_json_sha256
-from tests.conftest import ROOT, default_disposition, run_cli, tmpfs, wait_for_file
+from tests.conftest import ROOT, cli_made, popen_cosim, run_cli, tmpfs, wait_for_file
 
 DS_ARGS = ["--nets", "ring_merge,highway_merge", "--events", "2", "--events-per-shard", "1"]
 
@@ -55,32 +55,17 @@ def one_error(proc: subprocess.CompletedProcess[str], code: int) -> str:
     return lines[0]
 
 
-def popen_cosim(*args: str, sig: int = signal.SIGTERM) -> subprocess.Popen[str]:
-    """A `cosim` process to signal (the signal's default action restored in it)."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "cosim", *args],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: default_disposition(sig),
-    )  # fmt: skip
-
-
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished 2-shard dataset (1 event each on ring_merge and highway_merge)."""
-    out = tmp_path_factory.mktemp("ds") / "ds"
-    proc = run_cli("dataset", "--out", str(out), *DS_ARGS, "--workers", "2")
-    assert proc.returncode == 0, proc.stderr
-    return out
+    return cli_made(tmp_path_factory, "ds", "dataset", *DS_ARGS, "--workers", "2")
 
 
 @pytest.fixture(scope="module")
 def a_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished `cosim run --hazards 3` on ring_merge (events 0 and 1 train, 2 val)."""
-    out = tmp_path_factory.mktemp("run") / "run"
-    proc = run_cli("run", "--net", "ring_merge", "--hazards", "3", "--predictor", "none",
-                   "--out", str(out))  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    return out
+    return cli_made(tmp_path_factory, "run", "run", "--net", "ring_merge", "--hazards", "3",
+                    "--predictor", "none")  # fmt: skip
 
 
 # --- a dataset folder remembers its options -------------------------------------------------

@@ -16,12 +16,11 @@ from predictor.contract.window import COLLISION_GROUPS
 from predictor.evaluation import (
     evaluate_model,
     evaluate_models,
-    load_models,
     merge_metrics,
-    parse_models,
     read_metrics,
     write_evaluation,
 )
+from predictor.model_sources import load_models, parse_models
 from predictor.samples import load_samples
 from predictor.tables import (
     TABLE_III,

@@ -17,7 +17,7 @@ import torch
 from safetensors.torch import load_file
 
 from predictor.checkpoint import load_checkpoint, load_optimizer
-from tests.conftest import ROOT, default_disposition, run_cli
+from tests.conftest import ROOT, default_disposition, popen_cosim, run_cli
 
 EPOCHS = 20
 """Epochs of 40-60 ms on an idle machine: enough of them that a stop at a random moment up to
@@ -92,11 +92,7 @@ def stopped_after_an_epoch(data: Path, out: Path, signum: signal.Signals) -> str
     """Start `cosim train` into `out` and send it `signum` from outside at a random moment up to
     0.3 s after its first epoch was written; asserts the exit status `signum` gives, returns the
     stderr."""
-    training = subprocess.Popen(
-        [sys.executable, "-m", "cosim", *train_args(data, out)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: default_disposition(signal.SIGTERM),
-    )  # fmt: skip
+    training = popen_cosim(*train_args(data, out))
     deadline = time.time() + 120
     while not (out / "last.json").exists():
         assert time.time() < deadline and training.poll() is None
