@@ -31,14 +31,9 @@ from matplotlib.axes import Axes
 
 import risk
 from predictor.contract.window import COLLISION_GROUPS
-from predictor.evaluation import (
-    ModelResult,
-    common_task,
-    evaluate_model,
-    load_models,
-    parse_models,
-)
+from predictor.evaluation import ModelResult, evaluate_model
 from predictor.features import AGENT_LAYOUT, MAP_LAYOUT, OTHERS_LAYOUT
+from predictor.model_sources import common_task, load_models, parse_models
 from predictor.safety import ground_truth_risk
 from predictor.samples import Samples, load_samples
 from tools.draw_event import COLOURS

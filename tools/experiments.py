@@ -33,7 +33,8 @@ from typing import Any
 
 from predictor.baselines import PHYSICS_MODELS
 from predictor.contract.window import COLLISION_GROUPS
-from predictor.evaluation import PLAIN_NMS, merge_metrics, read_metrics
+from predictor.evaluation import merge_metrics, read_metrics
+from predictor.model_sources import PLAIN_NMS
 from predictor.tables import (
     COLLISION_PROBABILITY,
     SUMMARY,

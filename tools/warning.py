@@ -686,7 +686,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import torch
 
-    from predictor.evaluation import load_models, parse_models
+    from predictor.model_sources import load_models, parse_models
 
     torch.set_num_threads(1)
     try:

@@ -18,7 +18,8 @@ from cosim.cli.common import console, fail, progress_bar
 from cosim.output_folder import published_path
 
 if TYPE_CHECKING:
-    from predictor.evaluation import Evaluation, ModelSource
+    from predictor.evaluation import Evaluation
+    from predictor.model_sources import ModelSource
 
 TEST = Split("test")
 """The default split: the held-out test events."""
@@ -61,7 +62,7 @@ def evaluate_command(
     """
     import torch
 
-    from predictor.evaluation import load_models, parse_models
+    from predictor.model_sources import load_models, parse_models
     from predictor.tables import SUMMARY, build_table, group_counts, markdown
 
     torch.set_num_threads(threads)
