@@ -3,7 +3,8 @@
 | module | commands |
 |---|---|
 | `nets` | `cosim nets` |
-| `run` | `cosim run`, `cosim record` (one set of options, `RunOptions`) |
+| `run` | `cosim run`, `cosim record` |
+| `run_options` | the options those two share (`RunOptions`) and the run config they ask for |
 | `view` | `cosim view` |
 | `dataset` | `cosim dataset` |
 | `train` | `cosim train` |
