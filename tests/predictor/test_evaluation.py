@@ -226,7 +226,7 @@ def test_the_evaluate_command(dataset_dir: Path, checkpoint: Path, tmp_path: Pat
 def test_the_results_report_is_generated_from_the_metrics_files(
     written: tuple[Path, dict[str, Any]], tmp_path: Path
 ) -> None:
-    from tools.experiments import READING_END, READING_START, report
+    from tools.experiments_report import READING_END, READING_START, report
 
     _, doc = written
     ours = doc["models"]["ours"]
@@ -265,7 +265,8 @@ def test_the_results_report_is_generated_from_the_metrics_files(
 def test_the_seed_spread_is_read_from_the_second_training(
     written: tuple[Path, dict[str, Any]], tmp_path: Path
 ) -> None:
-    from tools.experiments import BY_NAME, Settings, report, train_command
+    from tools.experiments import BY_NAME, Settings, train_command
+    from tools.experiments_report import report
 
     # The second seed is the same recipe with --seed + 1, in its own folder.
     s = Settings(Path("d"), tmp_path, "small", 8, 1e-3, 32, 5, "", None, None, "holdout", {})
