@@ -81,22 +81,21 @@ def _tailored(group: str, name: str, key: str, digits: int = 3, **kw: Any) -> Co
     return Column(group, name, ("tailored", "all", key), digits, **kw)
 
 
+def _at_k(group: str, *keys: str, digits: int = 3) -> list[Column]:
+    """Tailored columns named after their keys: `MSE_risk_k6` is `MSE_risk k=6`."""
+    return [_tailored(group, "{} k={}".format(*key.rsplit("_k", 1)), key, digits) for key in keys]
+
+
 TABLE_III = classical_columns(6)
 TABLE_III_K1 = classical_columns(1)
 TABLE_III_FULL = classical_columns(6, section="classical_full")
 """Table III with every sample scored over the full 5 s (collision samples through the crash)."""
 TABLE_IV = [
-    _tailored("Traffic Risk", "MSE_risk k=1", "MSE_risk_k1", 1),
-    _tailored("Traffic Risk", "MSE_risk k=6", "MSE_risk_k6", 1),
-    _tailored("Traffic Risk", "MR_risk k=6", "MR_risk_k6"),
-    _tailored("Collision Velocity", "MSE_velo k=1", "MSE_velo_k1"),
-    _tailored("Collision Velocity", "MSE_velo k=6", "MSE_velo_k6"),
-    _tailored("Collision Velocity", "MR_velo k=6", "MR_velo_k6"),
-    _tailored("Collision Time", "MSE_time k=1", "MSE_time_k1"),
-    _tailored("Collision Time", "MSE_time k=6", "MSE_time_k6"),
-    _tailored("Collision Time", "MR_time k=6", "MR_time_k6"),
-    _tailored("Collision Miss Rate", "MR_coll k=1", "MR_coll_k1"),
-    _tailored("Collision Miss Rate", "MR_coll k=6", "MR_coll_k6"),
+    *_at_k("Traffic Risk", "MSE_risk_k1", "MSE_risk_k6", digits=1),
+    *_at_k("Traffic Risk", "MR_risk_k6"),
+    *_at_k("Collision Velocity", "MSE_velo_k1", "MSE_velo_k6", "MR_velo_k6"),
+    *_at_k("Collision Time", "MSE_time_k1", "MSE_time_k6", "MR_time_k6"),
+    *_at_k("Collision Miss Rate", "MR_coll_k1", "MR_coll_k6"),
 ]
 """The paper's 11 tailored metrics."""
 _P = "Estimated collision probability"
@@ -113,26 +112,22 @@ APR_HEAD = [
 ]
 TABLE_V = [
     *classical_columns(6, metrics=(("ADE", "minADE"), ("FDE", "minFDE"))),
-    _tailored("Traffic Risk", "MSE_risk k=6", "MSE_risk_k6", 1),
-    _tailored("Traffic Risk", "MR_risk k=6", "MR_risk_k6"),
-    _tailored("Collision Velocity", "MSE_velo k=6", "MSE_velo_k6"),
-    _tailored("Collision Velocity", "MR_velo k=6", "MR_velo_k6"),
-    _tailored("Miss Rate", "MR_coll k=6", "MR_coll_k6"),
+    *_at_k("Traffic Risk", "MSE_risk_k6", digits=1),
+    *_at_k("Traffic Risk", "MR_risk_k6"),
+    *_at_k("Collision Velocity", "MSE_velo_k6", "MR_velo_k6"),
+    *_at_k("Miss Rate", "MR_coll_k6"),
 ]
 TABLE_VI = [
     *classical_columns(
         6, groups=("non_collision", "collision_5s"), metrics=(("ADE", "minADE"), ("FDE", "minFDE"))
     ),
-    _tailored("Tailored Metrics", "MR_risk k=6", "MR_risk_k6"),
-    _tailored("Tailored Metrics", "MR_velo k=6", "MR_velo_k6"),
-    _tailored("Tailored Metrics", "MR_coll k=6", "MR_coll_k6"),
+    *_at_k("Tailored Metrics", "MR_risk_k6", "MR_velo_k6", "MR_coll_k6"),
 ]
 """Tables VI and VII share these columns."""
 SUMMARY = [
     *classical_columns(6, groups=("all",), metrics=(("ADE", "minADE"), ("FDE", "minFDE"))),
     *classical_columns(1, groups=("all",), metrics=(("ADE k=1", "minADE"), ("FDE k=1", "minFDE"))),
-    _tailored("Tailored", "MR_risk k=6", "MR_risk_k6"),
-    _tailored("Tailored", "MR_coll k=6", "MR_coll_k6"),
+    *_at_k("Tailored", "MR_risk_k6", "MR_coll_k6"),
     _tailored("Tailored", "AUROC P_coll", "AUC_P_coll", better="high"),
 ]
 """A few headline numbers over all samples (what `cosim evaluate` prints)."""
