@@ -23,15 +23,10 @@ import pyarrow as pa
 from cosim import nets as netlib
 from cosim.export.topology import NetTopology, links_of_table, read_topology, with_links
 from predictor.contract.manifest import ShardFolder
-from predictor.contract.tables import LANE_TOPOLOGY_COLUMNS, columns, read_table
+from predictor.contract.tables import LANE_TOPOLOGY_COLUMNS, read_table
 
 MAP_RADIUS = 50.0
 """A lane within this distance (m) of any exported position is in the scenario's map."""
-LANE_COLUMNS = columns(
-    "lanes", "lane_id", "edge_id", "lane_index", "internal", "width", "centerline"
-)
-LANE_GRAPH_COLUMNS = columns("lanes", *LANE_TOPOLOGY_COLUMNS)
-"""Read where `lanes.parquet` has them (runs recorded since it holds the lane graph)."""
 
 
 def _offset(line: np.ndarray, distance: float) -> np.ndarray:
@@ -265,7 +260,7 @@ class NetMaps:
         """The map of a shard's network: the first of `net_files` with its recorded lanes.
 
         The lanes' successors, predecessors, neighbours, types and junction flags are those
-        `lanes.parquet` records where it has `LANE_GRAPH_COLUMNS` (the network file's for runs
+        `lanes.parquet` records where it has `LANE_TOPOLOGY_COLUMNS` (the network file's for runs
         recorded before); the junction outlines and crossings of the drivable areas come from
         the network file.
 
@@ -273,9 +268,7 @@ class NetMaps:
             ValueError: an unreadable `lanes.parquet`; no network file whose lanes are those
                 of the shard's `lanes.parquet`.
         """
-        lanes = read_table(
-            shard.path / "lanes.parquet", "lanes", LANE_COLUMNS, optional=LANE_GRAPH_COLUMNS
-        )
+        lanes = read_table(shard.path / "lanes.parquet", "lanes")  # the graph where it has it
         candidates = net_files(shard, net)
         recorded = set(lanes.column("lane_id").to_pylist())
         for net_file in candidates:
@@ -283,7 +276,7 @@ class NetMaps:
                 self.topologies[net_file] = read_topology(net_file)
             topology = self.topologies[net_file]
             if set(topology.lanes) == recorded:
-                graph = all(c in lanes.column_names for c in LANE_GRAPH_COLUMNS)
+                graph = all(c in lanes.column_names for c in LANE_TOPOLOGY_COLUMNS)
                 if (net_file, graph) not in self.maps:
                     if graph:
                         topology = with_links(topology, links_of_table(lanes.to_pydict()))

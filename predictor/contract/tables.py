@@ -104,7 +104,7 @@ LANES = pa.schema(
         pa.field("allows_passenger", pa.bool_(), nullable=False),
         pa.field("centerline", pa.list_(POINT), nullable=False),  # (x, y) points, m
         # The lane graph (`cosim.export.topology`), added after schema version 1's first runs:
-        # a reader of older runs finds these missing (`LANE_TOPOLOGY_COLUMNS`).
+        # older tables lack these (`LANE_TOPOLOGY_COLUMNS`, `OPTIONAL_COLUMNS`).
         pa.field("successors", pa.list_(pa.string()), nullable=False),  # sorted lane ids
         pa.field("predecessors", pa.list_(pa.string()), nullable=False),  # sorted lane ids
         pa.field("left_neighbor", pa.string(), nullable=True),  # index + 1; null at the edge
@@ -159,9 +159,11 @@ TABLES: Mapping[str, pa.Schema] = {
 
 OPTIONAL_COLUMNS: Mapping[str, tuple[str, ...]] = {
     "events": ("assist_warning_time", "assist_brake_time"),
+    "lanes": LANE_TOPOLOGY_COLUMNS,
 }
-"""Columns of a schema that tables written before them lack: `read_table` reads such a table
-without them (every column it has), and fails on no other missing column."""
+"""Columns of a schema that tables written before them lack. `read_table` of a whole table
+reads such a table without them (every column it has), and fails on no other missing column;
+a reader that names one of them needs it, and fails on such a table."""
 
 
 class AtomicParquetWriter:
@@ -254,38 +256,34 @@ def columns(name: str, *names: str) -> tuple[str, ...]:
     return names
 
 
-def read_table(
-    path: Path | str,
-    name: str,
-    columns: Sequence[str] | None = None,
-    optional: Sequence[str] = (),
-) -> pa.Table:
+def read_table(path: Path | str, name: str, columns: Sequence[str] | None = None) -> pa.Table:
     """Read a recorded table (all its columns, or `columns`) and check the columns are there.
 
     Args:
         path: the Parquet file.
         name: its table in `TABLES`.
-        columns: the columns to read (None: every column of the file, the schema's required).
-        optional: columns read too where the file has them, and not required: those a table
-            gained after older runs were recorded, besides the schema's own `OPTIONAL_COLUMNS`.
+        columns: the columns to read, every one required. None: every column of the file, all
+            of the schema's required but its `OPTIONAL_COLUMNS`, which tables written before
+            them lack (whether a table has them: its `column_names`).
 
     Raises:
         ValueError: the file is not Parquet or lacks columns of schema `name`, with the file and
-            the problem.
+            the problem (and for columns added later, that the table predates them).
     """
-    # Either kind of optional column may be absent; only those asked for as `optional` are
-    # added to an explicit `columns` (a reader that names its columns gets just those).
-    absent_ok = {*optional, *OPTIONAL_COLUMNS.get(name, ())}
-    wanted = list(columns) if columns is not None else TABLES[name].names
+    later = OPTIONAL_COLUMNS.get(name, ())
+    every = [c for c in TABLES[name].names if c not in later]
+    wanted = every if columns is None else list(columns)
     try:
         schema = pq.read_schema(path)
-        missing = [c for c in wanted if c not in schema.names and c not in absent_ok]
+        missing = [c for c in wanted if c not in schema.names]
         if missing:
-            raise ValueError(f"{path}: not a {name} table, missing columns {', '.join(missing)}")
+            why = " (written before they were added)" if set(missing) <= set(later) else ""
+            raise ValueError(
+                f"{path}: not a {name} table, missing columns {', '.join(missing)}{why}"
+            )
         if columns is None:
             return pq.read_table(path)  # every column the file has, beyond the schema's too
-        extra = [c for c in optional if c not in wanted]
-        return pq.read_table(path, columns=[c for c in [*wanted, *extra] if c in schema.names])
+        return pq.read_table(path, columns=wanted)
     except (OSError, pa.ArrowException) as err:
         problem = (str(err).splitlines() or [type(err).__name__])[0]
         raise ValueError(f"{path}: not a readable Parquet table ({problem})") from err

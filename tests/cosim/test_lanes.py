@@ -72,10 +72,12 @@ def test_a_lanes_table_recorded_before_the_graph_still_reads(tmp_path: Path) -> 
     net = "ring_merge"
     old = lanes_table(bundled(net).net_file, net).drop_columns(list(LANE_TOPOLOGY_COLUMNS))
     pq.write_table(old, tmp_path / "lanes.parquet")
-    read = read_table(tmp_path / "lanes.parquet", "lanes", optional=LANE_TOPOLOGY_COLUMNS)
+    read = read_table(tmp_path / "lanes.parquet", "lanes")  # the whole table: what it has
     assert read.column_names == old.column_names
-    wanted = ("lane_id", "centerline", *LANE_TOPOLOGY_COLUMNS)
-    some = read_table(tmp_path / "lanes.parquet", "lanes", wanted, optional=LANE_TOPOLOGY_COLUMNS)
+    some = read_table(tmp_path / "lanes.parquet", "lanes", ("lane_id", "centerline"))
     assert some.column_names == ["lane_id", "centerline"]
-    with pytest.raises(ValueError, match="missing columns successors, predecessors"):
-        read_table(tmp_path / "lanes.parquet", "lanes")
+    # A reader that needs the graph names it, and is told the table predates it.
+    wanted = ("lane_id", "centerline", *LANE_TOPOLOGY_COLUMNS)
+    predates = r"missing columns successors, predecessors.*\(written before they were added\)"
+    with pytest.raises(ValueError, match=predates):
+        read_table(tmp_path / "lanes.parquet", "lanes", wanted)
