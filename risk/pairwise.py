@@ -3,7 +3,8 @@
 For every obstacle i and frame: p_i, the largest DRF of the target over 9 sample points of
 the obstacle's footprint (centre, 4 corners, 4 edge midpoints; 1 where the footprints
 overlap); cost_i, the weighted impact energy (`risk.cost`); R_i = min(999, p_i cost_i) (999 on
-overlap); and per frame the target's total R_0 = min(999, sum_i R_i).
+overlap); and per frame the target's total R_0 = min(999, sum_i R_i). The predictor's input
+channels made from them: `risk.channels`.
 """
 
 from __future__ import annotations
@@ -56,22 +57,6 @@ class PairwiseRisk:
     R: FloatArray
     R_0: FloatArray
     overlap: BoolArray
-
-
-@dataclass(frozen=True)
-class RiskFeatures:
-    """The predictor's risk input channels (spec section 3), each normalised by 999.
-
-    Attributes:
-        agents: per agent and frame (p_i, cost_i / 999, R_i / 999), `(..., N, T, 3)`. The cost
-            channel is not capped: a heavy, fast obstacle scores above 1.
-        target: per frame (max_i p_i, cost_j / 999, R_0 / 999), `(..., T, 3)`, where j is the
-            agent with the largest R_i; among agents tied at the largest R_i, the largest cost;
-            0 where no agent has R_i > 0 (no agent poses a risk) or there are no agents.
-    """
-
-    agents: FloatArray
-    target: FloatArray
 
 
 def unit_vector(angle: FloatArray, out: tuple[FloatArray, FloatArray]) -> None:
@@ -468,43 +453,3 @@ def pairwise_risk(
         R_0=total.reshape((*shape[:-2], n_frames)),
         overlap=overlap.reshape(shape),
     )
-
-
-def features_from_risk(
-    risk: PairwiseRisk, params: RiskParams = DEFAULT_RISK_PARAMS
-) -> RiskFeatures:
-    """The predictor's risk channels (see `RiskFeatures`) from an evaluated `PairwiseRisk`."""
-    cap = params.risk_cap
-    agents = np.stack([risk.p, risk.cost / cap, risk.R / cap], axis=-1)
-    frames = risk.R_0.shape
-    if risk.R.shape[-2] == 0:
-        top_p = np.zeros(frames)
-        top_cost = np.zeros(frames)
-    else:
-        top_p = risk.p.max(axis=-2)
-        r_i = risk.R
-        top_r = r_i.max(axis=-2, keepdims=True)
-        tied = (r_i == top_r) & (top_r > 0.0)
-        top_cost = np.where(tied, risk.cost, 0.0).max(axis=-2)
-    target = np.stack([top_p, top_cost / cap, risk.R_0 / cap], axis=-1)
-    return RiskFeatures(agents=agents, target=target)
-
-
-def risk_features(
-    target: VehicleStates,
-    obstacles: VehicleStates,
-    params: RiskParams = DEFAULT_RISK_PARAMS,
-    valid: ArrayLike | None = None,
-) -> RiskFeatures:
-    """The predictor's risk input channels (spec section 3) of a target and its agents.
-
-    Args:
-        target: the target vehicle, `(..., T)`.
-        obstacles: the other agents, `(..., N, T)`.
-        params: the constants.
-        valid: optional mask `(..., N, T)` of present agents (see `pairwise_risk`).
-
-    Returns:
-        `RiskFeatures`: agents `(..., N, T, 3)`, target `(..., T, 3)`.
-    """
-    return features_from_risk(pairwise_risk(target, obstacles, params, valid), params)
