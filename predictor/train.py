@@ -26,17 +26,7 @@ are written to `.epoch.tmp/`, which is renamed `.epoch.ready/` once complete, an
 into place one by one; the next `train` in `OUT_DIR` first finishes such a move (or drops an
 incomplete `.epoch.tmp/`), so a resume starts from the last epoch written in full.
 
-Under `torchrun` (RANK, WORLD_SIZE, LOCAL_RANK set, more than one process) `train` runs
-DistributedDataParallel: gloo on the CPU, NCCL on GPUs (one per local rank). `batch_size` stays
-the global batch; each of the W processes takes `batch_size / W` samples of it, the way
-`torch.utils.data.DistributedSampler` does with each global batch: every rank draws the same
-(seed, epoch) batches, pads each to a multiple of W with its first samples, and takes every
-W-th sample, so a step's global batch is the single process's batch of the same size.
-Gradients are averaged over the ranks, so a step is the single-process step up to the float
-sums and the dropout draws (seeded per rank). Only rank 0 validates, writes the checkpoints
-and calls `on_progress`; the reported loss terms are the means over the ranks.
-
-    torchrun --nproc_per_node 2 -m cosim train --data DATASET --out OUT --batch-size 32
+Under `torchrun` it runs DistributedDataParallel (`predictor.distributed`).
 """
 
 from __future__ import annotations
@@ -45,8 +35,7 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,7 +46,6 @@ import torch.distributed as dist
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
-from predictor._types import IntArray
 from predictor.build import INTENTION_MODELS, TrainableModel, build_model
 from predictor.checkpoint import (
     CheckpointInfo,
@@ -68,6 +56,14 @@ from predictor.checkpoint import (
     save_optimizer,
 )
 from predictor.contract.files import sync_folder
+from predictor.distributed import (
+    Distributed,
+    LossOf,
+    mean_over_ranks,
+    rank_batches,
+    rank_zero_first,
+    torchrun_env,
+)
 from predictor.inference import evaluate_classical, predict_samples
 from predictor.intentions import dataset_intentions, save_intentions
 from predictor.losses import LossTerms
@@ -229,69 +225,6 @@ def _save_epoch(
     finish_epoch_files(out)
 
 
-@dataclass(frozen=True)
-class Distributed:
-    """This process's place in a `torchrun` job of `world_size` processes."""
-
-    rank: int
-    world_size: int
-    local_rank: int
-
-
-def torchrun_env() -> Distributed | None:
-    """The `torchrun` job this process is part of, from RANK, WORLD_SIZE and LOCAL_RANK.
-
-    None outside `torchrun` and in a job of one process, which trains as a plain process.
-    """
-    world_size = int(os.environ.get("WORLD_SIZE", "1"))
-    if world_size <= 1 or "RANK" not in os.environ:
-        return None
-    return Distributed(int(os.environ["RANK"]), world_size, int(os.environ.get("LOCAL_RANK", "0")))
-
-
-class _LossOf(nn.Module):
-    """`model.loss(batch)` as the forward pass: DDP synchronises gradients of forward calls."""
-
-    def __init__(self, model: nn.Module) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, batch: Batch) -> LossTerms:
-        trainable: TrainableModel = self.model  # type: ignore[assignment]
-        return trainable.loss(batch)
-
-
-@contextmanager
-def _rank_zero_first(ddp: Distributed | None) -> Iterator[None]:
-    """Rank 0 runs the block first (it fills the sample and intention caches), then the rest."""
-    if ddp is not None and ddp.rank != 0:
-        dist.barrier()
-    yield
-    if ddp is not None and ddp.rank == 0:
-        dist.barrier()
-
-
-def _rank_batches(
-    samples: Samples, plan: list[IntArray], ddp: Distributed | None, device: torch.device
-) -> Iterator[Batch]:
-    """The epoch's batches (`plan`); under `torchrun` this rank's share of each.
-
-    A global batch is padded to a multiple of W with its first samples, and rank r takes
-    every W-th sample from its r-th (see the module docstring).
-    """
-    for index in plan:
-        if ddp is not None:
-            index = np.concatenate([index, index[: (-len(index)) % ddp.world_size]])
-            index = index[ddp.rank :: ddp.world_size]
-        yield samples.batch(index, device)
-
-
-def _mean_over_ranks(floats: Mapping[str, float], device: torch.device) -> dict[str, float]:
-    values = torch.tensor(list(floats.values()), dtype=torch.float64, device=device)
-    dist.all_reduce(values)
-    return dict(zip(floats, (values / dist.get_world_size()).tolist(), strict=True))
-
-
 def train(
     config: TrainConfig,
     out_dir: Path | str = "runs/predictor",
@@ -359,7 +292,7 @@ def _train(
     cache = resolve_cache_dir(config.data_dir, cache_dir)
     model_config = config.model_config()
     task = model_config.task
-    with _rank_zero_first(ddp):
+    with rank_zero_first(ddp):
         # Each part without the safety metrics' arrays before the concatenation: that
         # copy is the peak of a training's memory.
         train_set = Samples.concat(
@@ -392,7 +325,7 @@ def _train(
     step_loss: Callable[[Batch], LossTerms] = trainable.loss
     if ddp is not None:
         step_loss = DistributedDataParallel(
-            _LossOf(model), device_ids=[dev.index] if dev.type == "cuda" else None
+            LossOf(model), device_ids=[dev.index] if dev.type == "cuda" else None
         )
 
     start, history, best_epoch, best_metric = 0, [], -1, math.inf
@@ -434,7 +367,7 @@ def _train(
         rng = np.random.default_rng([seed, epoch])
         plan = bucketed_batches(sizes, batch_size, rng)
         steps = len(plan)
-        batches = _rank_batches(train_set, plan, ddp, dev)
+        batches = rank_batches(train_set, plan, ddp, dev)
         sums: dict[str, float] = {}
         seen = 0
         model.train()
@@ -447,7 +380,7 @@ def _train(
             floats = terms.as_floats()
             size = len(batch)
             if ddp is not None:
-                floats = _mean_over_ranks(floats, dev)
+                floats = mean_over_ranks(floats, dev)
                 size *= ddp.world_size
             seen += size
             for k, v in floats.items():

@@ -24,6 +24,10 @@ run is repeated under cProfile, and its own time (tottime) is summed per part of
 name the part that dominates; the profiler runs from the first step to the end of the loop
 (`--profile-child`), so start-up, imports and the final report are left out. Writes
 docs/scaling.png and the `scaling` section of docs/benchmarks.md.
+
+One module of about 500 lines, as one benchmark script: its measured children
+(`--profile-child`, `--sumo-child`) are this same file run again in pinned processes, and the
+sweeps, the plot and the section read one after the other as the run does them.
 """
 
 from __future__ import annotations
@@ -46,7 +50,6 @@ import numpy as np
 from tools.benchdoc import DOC, this_command, write_section
 
 PNG = DOC.parent / "scaling.png"
-DT = 0.05  # s, 20 Hz
 PARTS = (
     ("SUMO step", ("libsumo._libsumo.simulation_step",), ()),
     ("other libsumo calls", ("libsumo._libsumo.",), ()),

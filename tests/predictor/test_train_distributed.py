@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from predictor.train import Distributed, torchrun_env
+from predictor.distributed import Distributed, torchrun_env
 from tests.conftest import ROOT
 
 JOB = Path(__file__).with_name("ddp_job.py")
