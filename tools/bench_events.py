@@ -16,7 +16,6 @@ the rows are labelled with it.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -28,7 +27,7 @@ import time
 from pathlib import Path
 
 from cosim.drivers import DEFAULT_DRIVERS, POPULATIONS
-from tools.benchdoc import this_command, write_figures, write_section
+from tools.benchdoc import benchmark_parser, this_command, write_figures, write_section
 
 PAPER_EVENTS, PAPER_HOURS = 1879, 22.5
 
@@ -50,14 +49,12 @@ def run_once(cmd: list[str], out: Path) -> tuple[float, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--net", default="ring_merge")
     parser.add_argument("--hazards", type=int, default=100)
     parser.add_argument("--targets", default="4,8,16")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repeat", type=int, default=1, help="runs per configuration (fastest)")
-    parser.add_argument("--no-doc", action="store_true")
-    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     parser.add_argument(
         "--drivers", default=DEFAULT_DRIVERS, help=f"comma-separated, of {sorted(POPULATIONS)}"
     )

@@ -26,7 +26,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
 
-import argparse  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -49,7 +48,7 @@ from predictor.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint  # noqa: E
 from predictor.config import DEFAULT_RUNTIME, RUNTIMES, TaskConfig, model_config  # noqa: E402
 from predictor.runtime import runtime_predictor  # noqa: E402
 from predictor.samples import STATE_COLUMNS, load_samples, samples_from_tables  # noqa: E402
-from tools.benchdoc import write_figures, write_section  # noqa: E402
+from tools.benchdoc import benchmark_parser, write_figures, write_section  # noqa: E402
 
 BATCHES = (1, 4, 8)
 TARGETS_MS = {4: 5.0, 8: 8.0}
@@ -181,13 +180,11 @@ def verdict(label: str, rows: list[tuple[str, str, int, int, str, float, float]]
 
 def main() -> None:
     """Measure, print, and write the `inference` section of docs/benchmarks.md."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--checkpoint", action="append", type=Path, help="checkpoint JSON")
     parser.add_argument("--data", type=Path, help="a run or dataset folder (default: a new run)")
     parser.add_argument("--repeat", type=int, default=200)
     parser.add_argument("--no-smaller", action="store_true", help="skip the smaller models")
-    parser.add_argument("--no-doc", action="store_true", help="print only")
-    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     checkpoints = args.checkpoint or [p for p in SHIPPED_CHECKPOINTS.values() if p.is_file()]

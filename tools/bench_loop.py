@@ -9,7 +9,6 @@ docs/benchmarks.md.
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import subprocess
@@ -21,7 +20,7 @@ from pathlib import Path
 from cosim import nets
 from cosim.simulation import sumo_binary
 from cosim.sumo_options import sumo_args
-from tools.benchdoc import this_command, write_figures, write_section
+from tools.benchdoc import benchmark_parser, this_command, write_figures, write_section
 
 
 def timed(cmd: list[str]) -> float:
@@ -32,13 +31,11 @@ def timed(cmd: list[str]) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--net", default="ring_merge")
     parser.add_argument("--duration", type=float, default=600.0)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--no-doc", action="store_true", help="print only, don't write docs/")
-    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     args = parser.parse_args()
     spec = nets.bundled(args.net)
     tmp = Path(tempfile.mkdtemp(prefix="bench_loop_"))

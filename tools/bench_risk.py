@@ -29,7 +29,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
 
-import argparse  # noqa: E402
 import re  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
@@ -42,7 +41,7 @@ import numpy as np  # noqa: E402
 
 import risk  # noqa: E402
 from risk.reference import State, pair_risk  # noqa: E402
-from tools.benchdoc import write_figures, write_section  # noqa: E402
+from tools.benchdoc import benchmark_parser, write_figures, write_section  # noqa: E402
 
 FIELDS = ("x", "y", "heading", "speed", "yaw_rate", "length", "width", "mass")
 N_OBSTACLES, N_FRAMES, N_TARGETS = 100, 200, 64
@@ -154,9 +153,7 @@ def in_reach(target: risk.VehicleStates, obstacles: risk.VehicleStates) -> float
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--no-doc", action="store_true", help="print only, don't write docs/")
-    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
+    parser = benchmark_parser(__doc__)
     args = parser.parse_args()
     rng = np.random.default_rng(2024)
     rows = []

@@ -32,7 +32,6 @@ sweeps, the plot and the section read one after the other as the run does them.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -47,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.benchdoc import DOC, this_command, write_section
+from tools.benchdoc import DOC, benchmark_parser, this_command, write_section
 
 PNG = DOC.parent / "scaling.png"
 PARTS = (
@@ -397,9 +396,8 @@ def main() -> None:
     if sys.argv[1:2] == ["--sumo-child"]:
         sumo_alone_child(int(sys.argv[2]), sys.argv[3:])
         return
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = benchmark_parser(__doc__, figures=False)
     parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
-    parser.add_argument("--no-doc", action="store_true", help="print only, don't write docs/")
     parser.add_argument("--shared", action="store_true",
                         help="say in the doc that other jobs shared the machine")  # fmt: skip
     args = parser.parse_args()

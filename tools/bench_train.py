@@ -26,7 +26,6 @@ docs/benchmarks.md.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import tempfile
 import time
@@ -42,7 +41,7 @@ from predictor.build import TrainableModel, build_model
 from predictor.config import model_config
 from predictor.samples import Samples, bucketed_batches, load_samples
 from tools.bench_inference import make_run
-from tools.benchdoc import this_command, write_figures, write_section
+from tools.benchdoc import benchmark_parser, this_command, write_figures, write_section
 
 WARM_UPS = 3
 
@@ -97,15 +96,13 @@ def _step(setup: Setup, samples: Samples) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = benchmark_parser(__doc__)
     parser.add_argument(
         "--data", type=Path, nargs="+", help="run or dataset folders (default: a new run)"
     )
     parser.add_argument("--cache", type=Path, help="sample cache folder (default: none)")
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--steps", type=int, default=20)
-    parser.add_argument("--no-doc", action="store_true", help="print only")
-    parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     base = model_config("risk_aware", "small")

@@ -6,6 +6,7 @@ rerunning a benchmark replaces only its section, so benchmarks can run in any or
 
 from __future__ import annotations
 
+import argparse
 import datetime as dt
 import json
 import os
@@ -27,6 +28,19 @@ def machine() -> str:
         f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.system()} "
         f"{platform.release()}, Python {platform.python_version()}"
     )
+
+
+def benchmark_parser(doc: str | None, figures: bool = True) -> argparse.ArgumentParser:
+    """A benchmark's argument parser: described by `doc`'s first line, with its common options.
+
+    `--no-doc` prints the figures without writing docs/; with `figures`, `--json PATH` also
+    writes the headline figures for `tools.bench` (`write_figures`).
+    """
+    parser = argparse.ArgumentParser(description=(doc or "").splitlines()[0])
+    parser.add_argument("--no-doc", action="store_true", help="print only, don't write docs/")
+    if figures:
+        parser.add_argument("--json", help="also write the headline figures here (tools.bench)")
+    return parser
 
 
 def this_command(module: str) -> str:

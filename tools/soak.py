@@ -35,7 +35,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from cosim.runner.clearing import JAM_TIMEOUT
-from tools.benchdoc import this_command, write_section
+from tools.benchdoc import benchmark_parser, this_command, write_section
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "reliability.md"
 CONFLICT_TYPES = {"rear_end", "cut_in", "merge"}
@@ -203,7 +203,7 @@ def report(args: argparse.Namespace, f: Mapping[str, Any]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = benchmark_parser(__doc__, figures=False)
     parser.add_argument("--net", default="ring_merge")
     parser.add_argument("--hazards", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=7)
@@ -213,7 +213,6 @@ def main() -> None:
     )
     parser.add_argument("--every", type=float, default=2.0, help="RSS sampling period (s)")
     parser.add_argument("--max-wall", type=float, default=None, help="stop after S seconds")
-    parser.add_argument("--no-doc", action="store_true")
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp(prefix="soak_")) / "run"
     figures = soak(
