@@ -90,6 +90,15 @@ def negate_in_place(a: FloatArray) -> None:
     np.multiply(a, -1.0, out=a)
 
 
+def _gaussian_in_place(u: FloatArray) -> FloatArray:
+    """exp(-u^2), the exponent clamped at `-_EXP_CLAMP`, written into `u`; returns `u`."""
+    np.square(u, out=u)
+    np.minimum(u, _EXP_CLAMP, out=u)
+    negate_in_place(u)
+    np.exp(u, out=u)
+    return u
+
+
 def straight_field(
     x: FloatArray,
     y: FloatArray,
@@ -127,11 +136,7 @@ def straight_field(
     x *= _SQRT2 * params.B
     x += _SQRT2 * params.C
     y /= x
-    np.square(y, out=y)
-    np.minimum(y, _EXP_CLAMP, out=y)
-    negate_in_place(y)
-    np.exp(y, out=y)
-    q *= y
+    q *= _gaussian_in_place(y)
     return q
 
 
@@ -241,11 +246,7 @@ def curved_field(
     w = h
     np.subtract(1.0, h, out=w)
     w /= sigma_kappa
-    np.square(w, out=w)
-    np.minimum(w, _EXP_CLAMP, out=w)
-    negate_in_place(w)
-    np.exp(w, out=w)
-    q *= w
+    q *= _gaussian_in_place(w)
     return q
 
 
