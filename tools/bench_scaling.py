@@ -24,11 +24,14 @@ run is repeated under cProfile, and its own time (tottime) is summed per part of
 name the part that dominates; the profiler runs from the first step to the end of the loop
 (`--profile-child`), so start-up, imports and the final report are left out. Writes
 docs/scaling.png and the `scaling` section of docs/benchmarks.md.
+
+One module of about 500 lines, as one benchmark script: its measured children
+(`--profile-child`, `--sumo-child`) are this same file run again in pinned processes, and the
+sweeps, the plot and the section read one after the other as the run does them.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -43,10 +46,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.benchdoc import DOC, write_section
+from tools.benchdoc import DOC, benchmark_parser, this_command, write_section
 
 PNG = DOC.parent / "scaling.png"
-DT = 0.05  # s, 20 Hz
 PARTS = (
     ("SUMO step", ("libsumo._libsumo.simulation_step",), ()),
     ("other libsumo calls", ("libsumo._libsumo.",), ()),
@@ -394,9 +396,8 @@ def main() -> None:
     if sys.argv[1:2] == ["--sumo-child"]:
         sumo_alone_child(int(sys.argv[2]), sys.argv[3:])
         return
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = benchmark_parser(__doc__, figures=False)
     parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
-    parser.add_argument("--no-doc", action="store_true", help="print only, don't write docs/")
     parser.add_argument("--shared", action="store_true",
                         help="say in the doc that other jobs shared the machine")  # fmt: skip
     args = parser.parse_args()
@@ -520,7 +521,7 @@ def main() -> None:
     print(body)
     if not args.no_doc:
         plot(vehicles, targets, workers)
-        command = " ".join(["python -m tools.bench_scaling", *sys.argv[1:]])
+        command = this_command("tools.bench_scaling")
         write_section("scaling", "How cost grows", command, body)
     else:
         print("(--no-doc: docs/ and docs/scaling.png untouched)")
