@@ -26,7 +26,15 @@ from cosim import nets
 from cosim.output_folder import OutputError, OutputFolder, exchange, lock_path
 from predictor.contract.files import LockedError, exclusive_lock
 from predictor.contract.manifest import CLOCK_FIELDS, run_json_sha256
-from tests.conftest import ROOT, cli_made, popen_cosim, run_cli, tmpfs, wait_for_file
+from tests.conftest import (
+    ROOT,
+    cli_made,
+    default_disposition,
+    popen_cosim,
+    run_cli,
+    tmpfs,
+    wait_for_file,
+)
 
 DS_ARGS = ["--nets", "ring_merge,highway_merge", "--events", "2", "--events-per-shard", "1"]
 
