@@ -187,6 +187,8 @@ class EmergencyBrake:
         self.warning = WarningState(rule)
         self.tracks: dict[str, BrakeTrack] = {}
         self.counts = AssistCounts()
+        self.watch: set[str] | None = None
+        """Only these targets, if set (a paired replay's event target, `cosim.benefit`)."""
         self._delay_steps = round(ACTUATION_DELAY / STEP_LENGTH)
 
     @staticmethod
@@ -205,6 +207,9 @@ class EmergencyBrake:
             routes: each target's route edges.
         """
         self.source.push(frame)
+        if self.watch is not None:
+            kept = [(t, r) for t, r in zip(targets, routes, strict=True) if t in self.watch]
+            targets, routes = [t for t, _ in kept], [r for _, r in kept]
         raised: dict[str, bool] | None = None
         if self.due(frame.step) and targets:
             scores = self.source.scores(frame, targets, routes)
@@ -246,6 +251,11 @@ class EmergencyBrake:
             del self.tracks[t]
         self.warning.forget(on_road)
         return out
+
+    def forget(self, target: str) -> None:
+        """Drop a target's warning and brake: it starts again as if never watched."""
+        self.tracks.pop(target, None)
+        self.warning.drop(target)
 
     def status(self) -> dict[str, tuple[bool, float]]:
         """Per target watched: its warning raised (at the last warning step), its brake share.

@@ -107,6 +107,10 @@ class WarningState:
         self._run[target] = run
         return run >= self.rule.consecutive
 
+    def drop(self, target: str) -> None:
+        """Forget one target's steps in a row (it counts from 0 again)."""
+        self._run.pop(target, None)
+
     def forget(self, alive: set[str]) -> None:
         """Drop the targets no longer on the road."""
         for vid in [v for v in self._run if v not in alive]:
