@@ -80,6 +80,8 @@ class Outcome:
         warning_time, brake_time: seconds from the onset to the assist's first warning and
             first braking in the window (None: it did not; always None without an assist).
         braking_seconds: seconds the assist braked in the replay.
+        seconds: simulated seconds the replay lived (trigger to the window's end): the
+            event's share of the hours the assist watched.
         pairing_deviation: for `none`, the largest difference (m, m/s, rad, m/s^2) over the
             window's tracks between this replay and the original run (0.0: identical); NaN
             for the assists and where the original run did not record the event.
@@ -98,6 +100,7 @@ class Outcome:
     warning_time: float | None
     brake_time: float | None
     braking_seconds: float
+    seconds: float
     pairing_deviation: float = math.nan
 
 
@@ -363,21 +366,22 @@ class PairedRun(HazardRun):
             braked0 = brake.counts.braking_seconds
             self.assist = self.life.assist = brake
         rows0 = len(self.life.event_rows)
-        for _ in range(REPLAY_STEP_LIMIT):
-            if not any(e is ev for e in self.state.active):
-                break
+        lived = 0
+        while any(e is ev for e in self.state.active):
+            if lived == REPLAY_STEP_LIMIT:
+                raise ReplayError(f"event {ev.event_id} still going after {lived} steps")
             frame = self.sim.step()
             self.summary.steps += 1
+            lived += 1
             if HazardRun.step(self, frame):
                 break
-        else:
-            raise ReplayError(f"event {ev.event_id} still going after {REPLAY_STEP_LIMIT} steps")
         row = next((r for r in self.life.event_rows[rows0:] if r["event_id"] == ev.event_id), None)
         braked = (brake.counts.braking_seconds - braked0) if brake is not None else 0.0
+        seconds = round(lived * STEP_LENGTH, 10)
         if row is None:
             outcome = Outcome(
                 ev.event_id, self.net.name, self.config.seed, name, ev.conflict_type, False,
-                False, None, None, None, None, None, braked,
+                False, None, None, None, None, None, braked, seconds,
             )  # fmt: skip
             return outcome, None
         cost = None
@@ -389,7 +393,7 @@ class PairedRun(HazardRun):
         outcome = Outcome(
             ev.event_id, self.net.name, self.config.seed, name, ev.conflict_type, True,
             bool(row["collision"]), row["collision_time"], row["collision_rel_speed"], cost,
-            row["assist_warning_time"], row["assist_brake_time"], braked,
+            row["assist_warning_time"], row["assist_brake_time"], braked, seconds,
         )  # fmt: skip
         tracks = None
         if brake is None:
@@ -423,3 +427,101 @@ class PairedRun(HazardRun):
         for target in {str(v) for v, role in roles if role == "target"}:
             for brake in self.shadows.values():
                 brake.forget(target)
+
+
+# -- shards: a benefit measured in parallel processes, like `cosim dataset` -----------------
+@dataclass(frozen=True)
+class BenefitShard:
+    """One paired run of a benefit measurement.
+
+    Attributes:
+        net: the bundled network.
+        seed: its SUMO seed (`seed * 10_000 + index` of the measurement's seed).
+        events: events it records.
+        targets: target vehicles.
+        drivers: the driver population.
+        assists: the `--assist` names it replays (`none` first).
+        free_driving: whether the assists' shadows run (`PairedRun`).
+        first_event_id: its events' ids count from here.
+    """
+
+    net: str
+    seed: int
+    events: int
+    targets: int
+    drivers: str
+    assists: tuple[str, ...]
+    free_driving: bool
+    first_event_id: int
+
+    @property
+    def path(self) -> str:
+        """Its folder's name in the measurement's folder."""
+        return f"{self.net}_{self.seed}"
+
+
+def plan_shards(
+    nets: Sequence[str],
+    events: int,
+    assists: Sequence[str],
+    seed: int = 0,
+    events_per_shard: int = 25,
+    targets: int = 4,
+    drivers: str = "v3",
+    free_driving: bool = True,
+) -> list[BenefitShard]:
+    """`events` per network, in shards of at most `events_per_shard`."""
+    shards = []
+    for net in nets:
+        for i, start in enumerate(range(0, events, events_per_shard)):
+            size = min(events_per_shard, events - start)
+            shard = BenefitShard(
+                net, seed * 10_000 + i, size, targets, drivers, tuple(assists), free_driving,
+                100_000 * i,
+            )  # fmt: skip
+            shards.append(shard)
+    return shards
+
+
+def run_shard(shard: BenefitShard, out: Path) -> dict[str, Any]:
+    """Run one shard into `out/shard.path` (its run folder and `paired.json`); its summary.
+
+    A shard whose `paired.json` is there for the same shard is not run again (a measurement
+    stopped and restarted keeps what it finished).
+    """
+    import json
+
+    from cosim import nets
+    from cosim.assist import choose_assist
+    from cosim.runner.loop import simulate
+    from predictor.contract.files import write_json_atomic
+
+    folder = out / shard.path
+    done = folder / "paired.json"
+    if done.exists():
+        kept: dict[str, Any] = json.loads(done.read_text())
+        if kept.get("shard") == asdict(shard) | {"assists": list(shard.assists)}:
+            return kept
+    folder.mkdir(parents=True, exist_ok=True)
+    choices = {name: choose_assist(name) for name in shard.assists}
+    config = HazardRunConfig(
+        hazards=shard.events, targets=shard.targets, seed=shard.seed, drivers=shard.drivers,
+        first_event_id=shard.first_event_id,
+    )  # fmt: skip
+    run = PairedRun(nets.bundled(shard.net), config, choices, shard.free_driving)
+    summary = simulate(run, folder)
+    result = {
+        "shard": asdict(shard) | {"assists": list(shard.assists)},
+        "events": summary.events,
+        "stopped_reason": summary.stopped_reason,
+        "wall_time": summary.wall_time,
+        "cpu_time": summary.cpu_time,
+        "simulated_time": summary.simulated_time,
+    } | run.paired.to_json()
+    write_json_atomic(done, result)
+    return result
+
+
+def outcomes_of(result: Mapping[str, Any]) -> list[Outcome]:
+    """The outcomes a shard's `paired.json` holds."""
+    return [Outcome(**o) for o in result["outcomes"]]

@@ -6,6 +6,7 @@
 | `run` | `cosim run`, `cosim record` (one set of options, `RunOptions`) |
 | `view` | `cosim view` |
 | `dataset` | `cosim dataset` |
+| `benefit` | `cosim benefit` |
 | `train` | `cosim train` |
 | `evaluate` | `cosim evaluate` |
 | `export` | `cosim export` |
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import typer
 
+from cosim.cli.benefit import benefit_command
 from cosim.cli.common import Commands
 from cosim.cli.dataset import dataset_command
 from cosim.cli.evaluate import evaluate_command
@@ -44,6 +46,7 @@ app.command("dataset")(dataset_command)
 app.command("train")(train_command)
 app.command("evaluate")(evaluate_command)
 app.command("export")(export_command)
+app.command("benefit")(benefit_command)
 
 
 def main() -> None:
