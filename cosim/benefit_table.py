@@ -24,6 +24,7 @@ Per assist, over the events every assist's replay recorded:
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -140,10 +141,10 @@ def _figures(p: Paired, rows: np.ndarray, free: Sequence[FreeDriving | None]) ->
     out[3] = out[0]
     out[4] = (base & ~c).sum(0) / n * PER_EVENTS
     out[5] = (~base & c).sum(0) / n * PER_EVENTS
-    with np.errstate(all="ignore"):
-        has = c.any(0)
-        out[6] = np.where(has, np.nanmean(np.where(c, rel, np.nan), 0), np.nan)
-        out[7] = np.where(has, np.nanpercentile(np.where(c, rel, np.nan), 90, 0), np.nan)
+    for a in range(len(p.assists)):
+        speeds = rel[c[:, a], a]
+        if speeds.size:
+            out[6, a], out[7, a] = speeds.mean(), np.percentile(speeds, 90)
     out[8] = np.nansum(cost, 0) / n * PER_EVENTS
     out[9] = unnecessary.sum(0) / n
     event_hours = p.seconds[rows].sum(0) / 3600.0
@@ -185,13 +186,10 @@ def benefit_table(p: Paired, free: Mapping[str, FreeDriving], seed: int = 0) -> 
         _figures(p, rng.integers(0, len(every), len(every)), fr) for _ in range(BOOTSTRAP)
     ]) if len(every) else np.full((1, *value.shape), np.nan)  # fmt: skip
     alpha = 100 * (1.0 - CONFIDENCE) / 2
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: no collision at all
-            lo = np.nanpercentile(draws, alpha, axis=0)
-            hi = np.nanpercentile(draws, 100 - alpha, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all NaN: no collision to take
+        lo = np.nanpercentile(draws, alpha, axis=0)
+        hi = np.nanpercentile(draws, 100 - alpha, axis=0)
     for a, f in enumerate(fr):
         if f is not None and f.target_hours > 0:
             lo[10, a], hi[10, a] = _poisson(f.brakings, f.target_hours)
