@@ -34,7 +34,7 @@ import os
 import pickle
 import signal
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -226,11 +226,11 @@ class PairedRun(HazardRun):
         net: the network and its traffic.
         config: the run (libsumo backend).
         assists: the assists' choices by name; `none` (None) is the replay without one.
-        free_driving: run each assist's warning in shadow on the idle targets (its brakings
-            outside events). Off, a replay's warning starts at the trigger from the frames of
-            the last window (its history), its steps in a row from 0: a learned assist's
-            shadow costs a prediction per idle target every warning step, several times the
-            replays.
+        free_driving: the assists whose warning runs in shadow on the idle targets (their
+            brakings outside events; None: all). For the others a replay's warning starts at
+            the trigger from the frames of the last window (its history), its steps in a row
+            from 0: a learned assist's shadow costs a prediction per idle target every
+            warning step, several times its replays.
     """
 
     def __init__(
@@ -238,7 +238,7 @@ class PairedRun(HazardRun):
         net: NetSpec,
         config: HazardRunConfig,
         assists: Mapping[str, AssistChoice | None],
-        free_driving: bool = True,
+        free_driving: Collection[str] | None = None,
     ) -> None:
         if config.backend != "libsumo":
             raise ValueError("a paired run forks SUMO with the process: it needs libsumo")
@@ -246,11 +246,13 @@ class PairedRun(HazardRun):
             raise ValueError("a paired run forks its process: this platform has no fork")
         super().__init__(net, config, None)
         self.choices = dict(assists)
-        self.free_driving = free_driving
+        self.free_driving = {
+            k for k, c in self.choices.items()
+            if c is not None and (free_driving is None or k in free_driving)
+        }  # fmt: skip
+        """The assists shadowed outside events."""
         self.paired = PairedSummary(
-            free={
-                k: FreeDriving() for k, c in self.choices.items() if c is not None and free_driving
-            },
+            free={k: FreeDriving() for k in self.free_driving},
             replay_seconds={k: 0.0 for k in self.choices},
             dropped_in_replay={k: 0 for k in self.choices},
         )
@@ -274,7 +276,7 @@ class PairedRun(HazardRun):
 
     def step(self, frame: Frame) -> bool:
         """The original run's step: the shadows watch, new events are replayed per assist."""
-        if self.free_driving and frame.time >= self.p.warmup:
+        if frame.time >= self.p.warmup:
             self._shadow(frame)
         before = {id(ev) for ev in self.state.active}
         stop = super().step(frame)
@@ -299,6 +301,8 @@ class PairedRun(HazardRun):
         ]  # fmt: skip
         routes: list[list[str]] = [[] for _ in idle]
         for name, brake in self.shadows.items():
+            if name not in self.free_driving:
+                continue
             if brake.due(frame.step) and idle and not any(routes):
                 api = self.sim.api
                 routes = [
@@ -360,7 +364,7 @@ class PairedRun(HazardRun):
         braked0 = 0.0
         if brake is not None:
             brake.watch = {ev.target_id}
-            if not self.free_driving:
+            if name not in self.free_driving:
                 for past in self.state.buffer:  # up to this step's: the history a car has
                     brake.source.push(past)
             braked0 = brake.counts.braking_seconds
@@ -441,7 +445,7 @@ class BenefitShard:
         targets: target vehicles.
         drivers: the driver population.
         assists: the `--assist` names it replays (`none` first).
-        free_driving: whether the assists' shadows run (`PairedRun`).
+        free_driving: the assists shadowed outside events (`PairedRun`).
         first_event_id: its events' ids count from here.
     """
 
@@ -451,7 +455,7 @@ class BenefitShard:
     targets: int
     drivers: str
     assists: tuple[str, ...]
-    free_driving: bool
+    free_driving: tuple[str, ...]
     first_event_id: int
 
     @property
@@ -468,7 +472,7 @@ def plan_shards(
     events_per_shard: int = 25,
     targets: int = 4,
     drivers: str = "v3",
-    free_driving: bool = True,
+    free_driving: Sequence[str] = (),
 ) -> list[BenefitShard]:
     """`events` per network, in shards of at most `events_per_shard`."""
     shards = []
@@ -476,7 +480,7 @@ def plan_shards(
         for i, start in enumerate(range(0, events, events_per_shard)):
             size = min(events_per_shard, events - start)
             shard = BenefitShard(
-                net, seed * 10_000 + i, size, targets, drivers, tuple(assists), free_driving,
+                net, seed * 10_000 + i, size, targets, drivers, tuple(assists), tuple(free_driving),
                 100_000 * i,
             )  # fmt: skip
             shards.append(shard)
@@ -500,7 +504,7 @@ def run_shard(shard: BenefitShard, out: Path) -> dict[str, Any]:
     done = folder / "paired.json"
     if done.exists():
         kept: dict[str, Any] = json.loads(done.read_text())
-        if kept.get("shard") == asdict(shard) | {"assists": list(shard.assists)}:
+        if kept.get("shard") == _shard_json(shard):
             return kept
     folder.mkdir(parents=True, exist_ok=True)
     choices = {name: choose_assist(name) for name in shard.assists}
@@ -511,7 +515,7 @@ def run_shard(shard: BenefitShard, out: Path) -> dict[str, Any]:
     run = PairedRun(nets.bundled(shard.net), config, choices, shard.free_driving)
     summary = simulate(run, folder)
     result = {
-        "shard": asdict(shard) | {"assists": list(shard.assists)},
+        "shard": _shard_json(shard),
         "events": summary.events,
         "stopped_reason": summary.stopped_reason,
         "wall_time": summary.wall_time,
@@ -520,6 +524,14 @@ def run_shard(shard: BenefitShard, out: Path) -> dict[str, Any]:
     } | run.paired.to_json()
     write_json_atomic(done, result)
     return result
+
+
+def _shard_json(shard: BenefitShard) -> dict[str, Any]:
+    """A shard as its `paired.json` records it (lists for tuples, as JSON reads them)."""
+    return asdict(shard) | {
+        "assists": list(shard.assists),
+        "free_driving": list(shard.free_driving),
+    }
 
 
 def outcomes_of(result: Mapping[str, Any]) -> list[Outcome]:

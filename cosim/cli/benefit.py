@@ -36,12 +36,13 @@ def benefit_command(
         ),
     ] = DEFAULT_POPULATION,
     free_driving: Annotated[
-        bool,
+        str,
         typer.Option(
-            help="Run each assist's warning in shadow on idle targets: its brakings outside "
-            "events (a learned assist's costs a prediction per target every 0.1 s)."
+            help="Assists whose warning runs in shadow on idle targets, for their brakings "
+            "outside events: all, none or a comma-separated list (a learned assist's shadow "
+            "costs a prediction per target every 0.1 s)."
         ),
-    ] = True,
+    ] = "all",
 ) -> None:
     """Measure each assist's benefit: every hazard event lived once per assist from one state.
 
@@ -72,8 +73,9 @@ def benefit_command(
     from cosim.benefit_table import benefit_table, markdown, pair
     from predictor.contract.files import write_json_atomic, write_text_atomic
 
+    shadowed = _shadowed(free_driving, wanted)
     shards = plan_shards(
-        names, hazards, wanted, seed, events_per_shard, targets, drivers.value, free_driving
+        names, hazards, wanted, seed, events_per_shard, targets, drivers.value, shadowed
     )
     out.mkdir(parents=True, exist_ok=True)
     results: list[dict[str, Any]] = []
@@ -112,6 +114,17 @@ def benefit_command(
     write_text_atomic(out / "benefit.md", "\n".join(text))
     console.print(text[-1], highlight=False, markup=False, soft_wrap=True)
     console.print(f"-> {out / 'benefit.json'}, {out / 'benefit.md'}", highlight=False)
+
+
+def _shadowed(spec: str, assists: list[str]) -> list[str]:
+    """`--free-driving` as the assists it shadows (never `none`, which does not brake)."""
+    if spec.strip() == "all":
+        return [a for a in assists if a != "none"]
+    names = [a.strip() for a in spec.split(",") if a.strip() and a.strip() != "none"]
+    for name in names:
+        if name not in assists:
+            fail(f"--free-driving {name!r} is not one of --assists", 2)
+    return names
 
 
 def _free(results: list[dict[str, Any]], assists: list[str]) -> dict[str, Any]:
