@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -106,9 +106,26 @@ class AssistChoice:
 def choose_assist(spec: str) -> AssistChoice | None:
     """Resolve `--assist`: `none` (None), `ttc`, `cv`, `risk_aware` or a checkpoint path.
 
+    Any but `none` may end in `@THRESHOLD/N`, a rule of its own instead of `DEFAULT_RULES`
+    (`risk_aware@1/5`: P >= 1 for 5 steps; `ttc@0.5/2`: 1 / TTC >= 0.5 1/s, TTC < 2 s); the
+    assist is then named by the whole spec.
+
     Raises:
-        ValueError: an unknown name, or a checkpoint that cannot be loaded (why, in one line).
+        ValueError: an unknown name, a rule that is not one, or a checkpoint that cannot be
+            loaded (why, in one line).
     """
+    if "@" in spec and spec.rsplit("@", 1)[0] != "none":
+        base, rule_text = spec.rsplit("@", 1)
+        try:
+            threshold, steps = rule_text.split("/")
+            rule = WarningRule(float(threshold), int(steps))
+        except ValueError:
+            raise ValueError(
+                f"assist {spec!r}: a rule is @THRESHOLD/N (a number, an integer >= 1)"
+            ) from None
+        choice = choose_assist(base)
+        assert choice is not None
+        return replace(choice, name=spec, rule=rule)
     if spec == "none":
         return None
     if spec == "ttc":

@@ -364,6 +364,12 @@ class PairedRun(HazardRun):
         braked0 = 0.0
         if brake is not None:
             brake.watch = {ev.target_id}
+            track = brake.tracks.get(ev.target_id)
+            if track is not None:
+                # What the shadow raised before the trigger did not act, and is counted as
+                # outside the event: the replay's record starts now (its state goes on).
+                track.warned_at.clear()
+                track.braked_at.clear()
             if name not in self.free_driving:
                 for past in self.state.buffer:  # up to this step's: the history a car has
                     brake.source.push(past)
