@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from cosim.assist import AssistChoice
+from cosim.assist import AssistChoice, choose_assist
 from cosim.benefit import NO_ASSIST, FreeDriving, Outcome, PairedRun, _track_deviation
 from cosim.benefit_table import benefit_table, pair
 from cosim.hazards import Gauss, HazardParams
@@ -180,3 +180,14 @@ def test_a_bad_assist_is_a_one_line_error_before_anything_runs(
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and says in lines[0], proc.stderr
     assert not out.exists()
+
+
+def test_an_assist_may_carry_its_own_rule() -> None:
+    choice = choose_assist("ttc@0.5/3")
+    assert choice is not None and choice.name == "ttc@0.5/3"
+    assert (choice.rule.threshold, choice.rule.consecutive) == (0.5, 3)
+    for bad in ("ttc@0.5", "ttc@x/3", "ttc@0.5/0"):
+        with pytest.raises(ValueError, match="a rule is @THRESHOLD/N"):
+            choose_assist(bad)
+    with pytest.raises(ValueError, match="unknown assist 'bogus'"):
+        choose_assist("bogus@1/2")
