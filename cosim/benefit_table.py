@@ -16,9 +16,10 @@ Per assist, over the events every assist's replay recorded:
 - `unnecessary_per_event`: share of events in which it braked and that had no collision
   without it.
 - `brakings_outside_per_hour`: its brakings on idle targets per hour of their driving (None
-  when the run had no shadow, `--no-free-driving`).
+  when its shadow did not run, `cosim benefit --free-driving`).
 - `unnecessary_per_hour`: (unnecessary in events + outside) per hour watched (events' replays
-  plus free driving).
+  plus free driving), with the exact Poisson interval of that count; None without a shadow
+  (the events' hours alone would overstate it many times).
 """
 
 from __future__ import annotations
@@ -153,7 +154,8 @@ def _figures(p: Paired, rows: np.ndarray, free: Sequence[FreeDriving | None]) ->
         hours = event_hours[a] + (f.target_hours if f is not None else 0.0)
         if f is not None and f.target_hours > 0:
             out[10, a] = f.brakings / f.target_hours
-        out[11, a] = (unnecessary[:, a].sum() + outside) / max(hours, 1e-12)
+        if f is not None or p.assists[a] == NO_ASSIST:  # without a shadow: not measured
+            out[11, a] = (unnecessary[:, a].sum() + outside) / max(hours, 1e-12)
     out[4:6, 0] = 0.0
     return out
 
@@ -190,9 +192,13 @@ def benefit_table(p: Paired, free: Mapping[str, FreeDriving], seed: int = 0) -> 
         warnings.simplefilter("ignore", RuntimeWarning)  # all NaN: no collision to take
         lo = np.nanpercentile(draws, alpha, axis=0)
         hi = np.nanpercentile(draws, 100 - alpha, axis=0)
+    event_hours = p.seconds.sum(0) / 3600.0
+    unnecessary = (p.braked & ~p.collision[:, :1]).sum(0)
     for a, f in enumerate(fr):
         if f is not None and f.target_hours > 0:
             lo[10, a], hi[10, a] = _poisson(f.brakings, f.target_hours)
+            count, hours = int(unnecessary[a]) + f.brakings, event_hours[a] + f.target_hours
+            lo[11, a], hi[11, a] = _poisson(count, hours)
 
     def num(x: float) -> float | None:
         return None if not math.isfinite(x) else round(float(x), 6)

@@ -123,6 +123,10 @@ def test_the_table_counts_paired_events() -> None:
         value, lo, hi = m[key]["a"]
         assert lo <= value <= hi
     assert m["rel_speed_mean"]["a"][0] == 10.0
+    # Without its shadow an assist's brakings per hour are not measured, not made up.
+    unshadowed = benefit_table(pair(outcomes, [NO_ASSIST, "a"]), {})["metrics"]
+    assert unshadowed["unnecessary_per_hour"]["a"] == [None, None, None]
+    assert unshadowed["brakings_outside_per_hour"]["a"] == [None, None, None]
 
 
 def test_the_same_seed_and_assists_give_the_same_tables(tmp_path: Path) -> None:
