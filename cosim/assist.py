@@ -60,8 +60,8 @@ DEFAULT_RULES = {
 400-event v3 dataset (docs/warning.md): TTC < 1 s for 2 steps; CV's P for 15 steps; the
 shipped risk-aware model's P >= 1 for 8 steps (its P is high in so many events without a
 collision that this quiet rule warned none of the val collisions). A checkpoint given as a
-path takes `risk_aware`'s. For TTC the threshold is 1 / tau_ttc. Regenerate with the
-command of docs/warning.md once the retrained checkpoints are in."""
+path takes `risk_aware`'s (or its own, `PATH@THRESHOLD/N`). For TTC the threshold is
+1 / tau_ttc. Rechosen for the retrained risk-aware checkpoint: the same rule (docs/warning.md)."""
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,7 @@ def draw(doc: dict[str, Any], out: Path) -> None:
         )
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(title="assist")
+    axes[1].legend(title="assist", loc="upper right", fontsize="small")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
