@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -39,12 +40,8 @@ NEVER = AssistChoice("ttc", WarningRule(1e9, 1))
 """A TTC assist whose threshold no scene reaches: it never warns, never brakes."""
 
 
-def staged_rear_end(
-    folder: Path, assist: AssistChoice | None, rrd: Path | None = None
-) -> tuple[dict[str, Any], pa.Table, dict[str, Any]]:
-    """The staged rear-end with `assist` (recorded to `rrd` if given): its events row, its
-    tracks, its run.json."""
-    folder.mkdir(parents=True, exist_ok=True)
+def staged_config() -> HazardRunConfig:
+    """The staged rear-end's run: a lead braking hard to a stop, a late and weak v3 driver."""
     params = replace(
         HazardParams(),
         conflict_weights={"rear_end": 1.0},
@@ -54,10 +51,19 @@ def staged_rear_end(
         rear_end_decel=Gauss(4.5, 0.0, 4.5, 4.5),
         decel_threshold=Gauss(4.0, 0.0, 4.0, 4.0),
     )
-    config = HazardRunConfig(
+    return HazardRunConfig(
         hazards=1, seed=1, hazard=params, drivers="v3", profiles=(LATE_WEAK,),
         target_ids=("ego",), max_time=30.0,
     )  # fmt: skip
+
+
+def staged_rear_end(
+    folder: Path, assist: AssistChoice | None, rrd: Path | None = None
+) -> tuple[dict[str, Any], pa.Table, dict[str, Any]]:
+    """The staged rear-end with `assist` (recorded to `rrd` if given): its events row, its
+    tracks, its run.json."""
+    folder.mkdir(parents=True, exist_ok=True)
+    config = staged_config()
     net = staged_net("rear_end", folder)
     observer = None
     if rrd is not None:
@@ -132,14 +138,24 @@ def test_a_bad_assist_is_a_one_line_error_before_anything_runs(
     assist: str, says: str, tmp_path: Path
 ) -> None:
     if assist == "BROKEN":
-        broken = tmp_path / "broken.json"
-        broken.write_text("{not json")
-        assist = str(broken)
+        assist = broken_checkpoint(tmp_path)
     out = tmp_path / "run"
     proc = run_cli(
         "run", "--net", "ring_merge", "--hazards", "1", "--predictor", "none",
         "--assist", assist, "--out", str(out),
     )  # fmt: skip
+    assert_one_line_error(proc, says, out)
+
+
+def broken_checkpoint(folder: Path) -> str:
+    """A checkpoint file that cannot load (not JSON)."""
+    broken = folder / "broken.json"
+    broken.write_text("{not json")
+    return str(broken)
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess[str], says: str, out: Path) -> None:
+    """`proc` failed as a usage error in one line that `says`, and made no `out`."""
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and says in lines[0], proc.stderr

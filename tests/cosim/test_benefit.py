@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -14,30 +14,17 @@ import pytest
 from cosim.assist import AssistChoice, choose_assist
 from cosim.benefit import NO_ASSIST, FreeDriving, Outcome, PairedRun, _track_deviation
 from cosim.benefit_table import benefit_table, pair
-from cosim.hazards import Gauss, HazardParams
-from cosim.runner.config import HazardRunConfig
 from cosim.runner.hazard_run import HazardRun
 from cosim.runner.loop import simulate
 from tests.conftest import run_cli
 from tests.cosim.staged import staged_net
-from tests.cosim.test_assist import LATE_WEAK, NEVER, TTC_3S
-
-
-def staged_config() -> HazardRunConfig:
-    """test_assist's staged rear-end: a lead braking hard, a late and weak driver behind."""
-    params = replace(
-        HazardParams(),
-        conflict_weights={"rear_end": 1.0},
-        warmup=0.0,
-        rear_end_stop_share=1.0,
-        rear_end_stop_time=Gauss(10.0, 0.0, 10.0, 10.0),
-        rear_end_decel=Gauss(4.5, 0.0, 4.5, 4.5),
-        decel_threshold=Gauss(4.0, 0.0, 4.0, 4.0),
-    )
-    return HazardRunConfig(
-        hazards=1, seed=1, hazard=params, drivers="v3", profiles=(LATE_WEAK,),
-        target_ids=("ego",), max_time=30.0,
-    )  # fmt: skip
+from tests.cosim.test_assist import (
+    NEVER,
+    TTC_3S,
+    assert_one_line_error,
+    broken_checkpoint,
+    staged_config,
+)
 
 
 def paired(folder: Path, assists: dict[str, AssistChoice | None]) -> dict[str, Outcome]:
@@ -174,16 +161,11 @@ def test_a_bad_assist_is_a_one_line_error_before_anything_runs(
     assist: str, says: str, tmp_path: Path
 ) -> None:
     if assist == "BROKEN":
-        broken = tmp_path / "broken.json"
-        broken.write_text("{not json")
-        assist = str(broken)
+        assist = broken_checkpoint(tmp_path)
     out = tmp_path / "benefit"
     proc = run_cli("benefit", "--net", "ring_merge", "--hazards", "1", "--assists",
                    f"none,{assist}", "--out", str(out))  # fmt: skip
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and says in lines[0], proc.stderr
-    assert not out.exists()
+    assert_one_line_error(proc, says, out)
 
 
 def test_an_assist_may_carry_its_own_rule() -> None:
