@@ -61,7 +61,8 @@ DEFAULT_RULES = {
 shipped risk-aware model's P >= 1 for 8 steps (its P is high in so many events without a
 collision that this quiet rule warned none of the val collisions). A checkpoint given as a
 path takes `risk_aware`'s (or its own, `PATH@THRESHOLD/N`). For TTC the threshold is
-1 / tau_ttc. Rechosen for the retrained risk-aware checkpoint: the same rule (docs/warning.md)."""
+1 / tau_ttc. Rechosen for the retrained risk-aware checkpoint on events alone: the same rule;
+with free driving counted val picks n = 15, which warns no collision (docs/warning.md)."""
 
 
 @dataclass(frozen=True)
