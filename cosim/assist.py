@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -60,8 +60,9 @@ DEFAULT_RULES = {
 400-event v3 dataset (docs/warning.md): TTC < 1 s for 2 steps; CV's P for 15 steps; the
 shipped risk-aware model's P >= 1 for 8 steps (its P is high in so many events without a
 collision that this quiet rule warned none of the val collisions). A checkpoint given as a
-path takes `risk_aware`'s. For TTC the threshold is 1 / tau_ttc. Regenerate with the
-command of docs/warning.md once the retrained checkpoints are in."""
+path takes `risk_aware`'s (or its own, `PATH@THRESHOLD/N`). For TTC the threshold is
+1 / tau_ttc. Rechosen for the retrained risk-aware checkpoint on events alone: the same rule;
+with free driving counted val picks n = 15, which warns no collision (docs/warning.md)."""
 
 
 @dataclass(frozen=True)
@@ -106,9 +107,26 @@ class AssistChoice:
 def choose_assist(spec: str) -> AssistChoice | None:
     """Resolve `--assist`: `none` (None), `ttc`, `cv`, `risk_aware` or a checkpoint path.
 
+    Any but `none` may end in `@THRESHOLD/N`, a rule of its own instead of `DEFAULT_RULES`
+    (`risk_aware@1/5`: P >= 1 for 5 steps; `ttc@0.5/2`: 1 / TTC >= 0.5 1/s, TTC < 2 s); the
+    assist is then named by the whole spec.
+
     Raises:
-        ValueError: an unknown name, or a checkpoint that cannot be loaded (why, in one line).
+        ValueError: an unknown name, a rule that is not one, or a checkpoint that cannot be
+            loaded (why, in one line).
     """
+    if "@" in spec and spec.rsplit("@", 1)[0] != "none":
+        base, rule_text = spec.rsplit("@", 1)
+        try:
+            threshold, steps = rule_text.split("/")
+            rule = WarningRule(float(threshold), int(steps))
+        except ValueError:
+            raise ValueError(
+                f"assist {spec!r}: a rule is @THRESHOLD/N (a number, an integer >= 1)"
+            ) from None
+        choice = choose_assist(base)
+        assert choice is not None
+        return replace(choice, name=spec, rule=rule)
     if spec == "none":
         return None
     if spec == "ttc":
@@ -187,6 +205,8 @@ class EmergencyBrake:
         self.warning = WarningState(rule)
         self.tracks: dict[str, BrakeTrack] = {}
         self.counts = AssistCounts()
+        self.watch: set[str] | None = None
+        """Only these targets, if set (a paired replay's event target, `cosim.benefit`)."""
         self._delay_steps = round(ACTUATION_DELAY / STEP_LENGTH)
 
     @staticmethod
@@ -205,6 +225,9 @@ class EmergencyBrake:
             routes: each target's route edges.
         """
         self.source.push(frame)
+        if self.watch is not None:
+            kept = [(t, r) for t, r in zip(targets, routes, strict=True) if t in self.watch]
+            targets, routes = [t for t, _ in kept], [r for _, r in kept]
         raised: dict[str, bool] | None = None
         if self.due(frame.step) and targets:
             scores = self.source.scores(frame, targets, routes)
@@ -246,6 +269,11 @@ class EmergencyBrake:
             del self.tracks[t]
         self.warning.forget(on_road)
         return out
+
+    def forget(self, target: str) -> None:
+        """Drop a target's warning and brake: it starts again as if never watched."""
+        self.tracks.pop(target, None)
+        self.warning.drop(target)
 
     def status(self) -> dict[str, tuple[bool, float]]:
         """Per target watched: its warning raised (at the last warning step), its brake share.

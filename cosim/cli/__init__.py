@@ -7,6 +7,7 @@
 | `run_options` | the options those two share (`RunOptions`) and the run config they ask for |
 | `view` | `cosim view` |
 | `dataset` | `cosim dataset` |
+| `benefit` | `cosim benefit` |
 | `train` | `cosim train` |
 | `evaluate` | `cosim evaluate` |
 | `export` | `cosim export` |
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import typer
 
+from cosim.cli.benefit import benefit_command
 from cosim.cli.common import STOP, Commands, quick_exit
 from cosim.cli.dataset import dataset_command
 from cosim.cli.evaluate import evaluate_command
@@ -45,6 +47,7 @@ app.command("dataset")(dataset_command)
 app.command("train")(train_command)
 app.command("evaluate")(evaluate_command)
 app.command("export")(export_command)
+app.command("benefit")(benefit_command)
 
 
 def main() -> None:
