@@ -9,8 +9,10 @@ target collides follows from this physics and the hazard's, never from a coin to
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -87,74 +89,40 @@ class DriverProfile:
             raise ValueError(f"profile {self.name}: time_gap must not be negative")
 
 
-PROFILES_V1: tuple[DriverProfile, ...] = (
-    # Manoeuvre mixes are (braking only, steering only, braking then steering, steering then
-    # braking); the population averages near the paper's Table II (5 / 34 / 41 / 20 %).
-    # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
-    DriverProfile("attentive", 0.70, 0.20, 8.0, 0.8, 40.0, 4.0, 0.6, 0.5, (0.05, 0.30, 0.45, 0.20)),
-    DriverProfile("average", 0.95, 0.25, 6.5, 1.0, 25.0, 3.5, 0.5, 0.6, (0.05, 0.35, 0.40, 0.20)),
-    DriverProfile("cautious", 1.00, 0.25, 5.5, 0.8, 20.0, 2.5, 0.4, 0.8, (0.15, 0.20, 0.50, 0.15)),
-    DriverProfile("swerver", 0.80, 0.25, 5.0, 1.0, 25.0, 5.0, 0.8, 0.4, (0.02, 0.55, 0.18, 0.25)),
-    DriverProfile("late", 1.60, 0.25, 7.0, 1.0, 30.0, 4.0, 0.6, 0.5, (0.05, 0.35, 0.40, 0.20)),
-    DriverProfile(
-        "distracted", 2.10, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.7, (0.05, 0.30, 0.45, 0.20)
-    ),
-    DriverProfile(
-        "weak_braker", 1.00, 0.25, 3.5, 0.8, 12.0, 3.0, 0.5, 0.7, (0.05, 0.35, 0.40, 0.20)
-    ),
-    DriverProfile(
-        "professional", 0.60, 0.15, 8.5, 0.5, 45.0, 5.0, 0.8, 0.3, (0.03, 0.30, 0.45, 0.22)
-    ),
-    DriverProfile("elderly", 1.40, 0.30, 5.0, 1.0, 15.0, 2.0, 0.3, 1.0, (0.10, 0.25, 0.50, 0.15)),
-    DriverProfile(
-        "aggressive", 0.85, 0.25, 7.5, 1.0, 35.0, 6.0, 1.0, 0.3, (0.02, 0.45, 0.28, 0.25)
-    ),
-    DriverProfile("novice", 1.25, 0.35, 5.5, 1.5, 18.0, 3.0, 0.5, 0.9, (0.05, 0.35, 0.40, 0.20)),
-    DriverProfile("sleepy", 2.60, 0.30, 6.0, 1.2, 20.0, 3.0, 0.5, 0.8, (0.05, 0.35, 0.40, 0.20)),
-)
+PROFILES_FILE = Path(__file__).with_name("driver_profiles.csv")
+"""The v1 and v2 profiles, one row each (package data): its population, `DriverProfile`'s
+fields from `name` to `switch_delay`, then its `maneuver_mix`, a column for each of `MANEUVERS`.
+A data file, not code: the two tables' rows have the same shape and are numbers only."""
+
+
+def _profiles_from_file(population: str) -> tuple[DriverProfile, ...]:
+    """The profiles of `population` in `PROFILES_FILE`, in the file's order."""
+    with PROFILES_FILE.open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["population"] == population]
+    out = []
+    for r in rows:
+        x = {k: float(v) for k, v in r.items() if k not in ("population", "name")}
+        mix = (x[MANEUVERS[0]], x[MANEUVERS[1]], x[MANEUVERS[2]], x[MANEUVERS[3]])
+        profile = DriverProfile(
+            r["name"], reaction_median=x["reaction_median"],
+            reaction_log_sd=x["reaction_log_sd"], brake_decel=x["brake_decel"],
+            brake_sd=x["brake_sd"], brake_jerk=x["brake_jerk"], lat_accel=x["lat_accel"],
+            steer_rate=x["steer_rate"], switch_delay=x["switch_delay"], maneuver_mix=mix,
+        )  # fmt: skip
+        out.append(profile)
+    return tuple(out)
+
+
+# Manoeuvre mixes are (braking only, steering only, braking then steering, steering then
+# braking); the v1 population averages near the paper's Table II (5 / 34 / 41 / 20 %).
+PROFILES_V1: tuple[DriverProfile, ...] = _profiles_from_file("v1")
 """The first synthetic driver population (`--drivers v1`), which made the shipped 5,000-event
 dataset and checkpoints: its realised mix is far from the paper's (docs/events.md, The mix)."""
 
 
 PROFILES_V2: tuple[DriverProfile, ...] = tuple(
     replace(p, grip_to_steer=True, follow_curve=True, swerve_needs_road=True)
-    for p in (
-        # name, reaction median/log-sd, brake mean/sd/jerk, lat accel, steer rate, switch, mix
-        DriverProfile(
-            "attentive", 0.65, 0.20, 8.0, 0.8, 40.0, 5.5, 0.8, 0.40, (0.02, 0.30, 0.50, 0.18)
-        ),
-        DriverProfile(
-            "average", 0.85, 0.25, 6.5, 1.0, 30.0, 5.0, 0.7, 0.45, (0.02, 0.34, 0.46, 0.18)
-        ),
-        DriverProfile(
-            "cautious", 0.95, 0.25, 6.0, 0.8, 25.0, 4.0, 0.6, 0.55, (0.05, 0.22, 0.57, 0.16)
-        ),
-        DriverProfile(
-            "swerver", 0.75, 0.25, 5.5, 1.0, 30.0, 6.5, 0.9, 0.35, (0.02, 0.50, 0.24, 0.24)
-        ),
-        DriverProfile("late", 1.15, 0.25, 7.0, 1.0, 30.0, 5.0, 0.7, 0.45, (0.02, 0.34, 0.46, 0.18)),
-        DriverProfile(
-            "distracted", 1.25, 0.25, 6.5, 1.2, 25.0, 4.5, 0.7, 0.50, (0.02, 0.32, 0.48, 0.18)
-        ),
-        DriverProfile(
-            "weak_braker", 0.95, 0.25, 4.5, 0.8, 18.0, 4.5, 0.6, 0.50, (0.02, 0.36, 0.46, 0.16)
-        ),
-        DriverProfile(
-            "professional", 0.55, 0.15, 8.5, 0.5, 45.0, 7.0, 1.0, 0.30, (0.02, 0.32, 0.46, 0.20)
-        ),
-        DriverProfile(
-            "elderly", 1.10, 0.25, 5.5, 1.0, 20.0, 3.5, 0.5, 0.65, (0.05, 0.26, 0.55, 0.14)
-        ),
-        DriverProfile(
-            "aggressive", 0.80, 0.25, 7.5, 1.0, 40.0, 7.0, 1.0, 0.30, (0.02, 0.44, 0.32, 0.22)
-        ),
-        DriverProfile(
-            "novice", 1.05, 0.30, 6.0, 1.5, 25.0, 4.5, 0.6, 0.60, (0.02, 0.34, 0.46, 0.18)
-        ),
-        DriverProfile(
-            "tired", 1.30, 0.25, 6.5, 1.2, 25.0, 4.5, 0.6, 0.55, (0.02, 0.34, 0.46, 0.18)
-        ),
-    )
+    for p in _profiles_from_file("v2")
 )
 """The tuned population (`--drivers v2`, the default before v3). Against v1 (docs/events.md,
 Drivers): reaction medians 0.55 to 1.3 s (v1: up to 2.6 s; no driver slower than a primed volunteer
@@ -278,9 +246,14 @@ class ReactionPlan:
 
 
 def draw_plan(profile: DriverProfile, rng: np.random.Generator, steer_side: int) -> ReactionPlan:
-    """Draw a reaction to a hazard; `steer_side` is where there is room (0: nowhere)."""
+    """Draw a reaction to a hazard; `steer_side` is where there is room (0: nowhere).
+
+    Without room an open-loop driver can only brake; a `closed_loop` one keeps its plan and
+    decides when its swerve is due (`cosim.closed_loop`: slow, it can still dodge within
+    its lane; else it brakes).
+    """
     mix = np.asarray(profile.maneuver_mix)
-    if steer_side == 0:  # no room to swerve: the driver can only brake
+    if steer_side == 0 and not profile.closed_loop:
         mix = np.array([1.0, 0.0, 0.0, 0.0])
     maneuver = MANEUVERS[int(rng.choice(4, p=mix / mix.sum()))]
     reaction = float(profile.reaction_median * math.exp(rng.normal(0.0, profile.reaction_log_sd)))
@@ -342,8 +315,22 @@ class EvasiveDriver:
     """Seconds of its speed ahead (at least 6 m) at which pure pursuit aims."""
 
     def __post_init__(self) -> None:
+        self._projected: tuple[float, float, tuple[float, float, float]] | None = None
         # Where in its lane it was when the driver took over: kept until it steers.
-        self.hold_offset = self.path.project(self.state.x, self.state.y)[1]
+        self.hold_offset = self._project(self.state.x, self.state.y)[1]
+
+    def _project(self, x: float, y: float) -> tuple[float, float, float]:
+        """`path.project(x, y)`: (s, d, heading) in m, m, rad, remembered for the last point.
+
+        The closed-loop driver projects its position to look (`observe`) and again to steer
+        (`step`), and on a route's long path a projection is the costliest thing it does.
+        """
+        last = self._projected
+        if last is not None and last[0] == x and last[1] == y:
+            return last[2]
+        sdh = self.path.project(x, y)
+        self._projected = (x, y, sdh)
+        return sdh
 
     def _goal_offset(self, t: float) -> float:
         """The lateral offset (m) from `path` it steers to at `t` s after the onset."""
@@ -381,7 +368,7 @@ class EvasiveDriver:
         if not self.stopped:
             # Lateral: pure pursuit on the lane path, at the held offset, then shifted.
             offset = self._goal_offset(t)
-            s_now, _, _ = self.path.project(s.x, s.y)
+            s_now, _, _ = self._project(s.x, s.y)
             look = self._look_ahead(s.speed)
             gx, gy = self.path.point_at(s_now + look, offset)
             alpha = math.atan2(gy - s.y, gx - s.x) - s.heading

@@ -115,7 +115,10 @@ class HazardParams:
     cut_in_decel: Gauss = Gauss(2.0, 1.2, 0.0, 5.0)
     decel_threshold: Gauss = Gauss(4.0, 1.0, 2.0, 6.5)
     lateral_threshold: Gauss = Gauss(0.9, 0.35, 0.3, 1.6)
-    rear_end_stop_share: float = 0.3
+    # Half: the paper's one rear-end it describes brakes to a stop (its Scenario I), and a
+    # lead that stops is the harder case for the follower (it must stop too); 0.3 left v3
+    # with a quarter fewer rear-end collisions than v2's leads that brake on (docs/realism.md).
+    rear_end_stop_share: float = 0.5
     rear_end_end_speed: Gauss = Gauss(0.3, 0.15, 0.1, 0.7)
     rear_end_hold: Gauss = Gauss(1.0, 0.5, 0.3, 2.5)
     rear_end_stop_time: Gauss = Gauss(3.0, 1.0, 1.5, 6.0)
@@ -287,6 +290,10 @@ class LaneIntrusion(Hazard):
         self.accel = 0.0
         self.heading = heading
         self.x, self.y = x, y
+        self._start(p, rng)
+
+    def _start(self, p: HazardParams, rng: np.random.Generator) -> None:
+        """Draw what a subclass adds to the manoeuvre (after the lane change's own draws)."""
 
     def step(self, dt: float) -> tuple[float, float, float] | None:
         """Advance along the target's lane, closing the lateral offset to 0."""
@@ -329,13 +336,38 @@ class LaneIntrusion(Hazard):
         return -self.decel if tau > 0.5 else 0.0
 
 
-class BoundedRearEnd(RearEndHazard):
+class EndingHazard(Hazard):
+    """What the hazards that end (`cosim.drivers.HAZARDS_END`) share: how SUMO gets them back.
+
+    At the release SUMO goes on from the hazard's own speed, the one its tracks recorded:
+    under `moveToXY` SUMO's idea of the vehicle's speed is the distance it was moved along
+    the lane SUMO mapped it to, which differs from the model's on a bend (the ring: 1 %) or
+    where it was mapped onto another lane (a junction: down to nothing), and the recorded
+    speed would step to SUMO's at the release. From there SUMO brakes within its own limits.
+    """
+
+    speed: float
+
+    def release(self) -> None:
+        """Give the vehicle back to SUMO at its speed, with its safety checks restored."""
+        if not self.released and self.vehicle_id in self.api.vehicle.getIDList():
+            self.api.vehicle.setPreviousSpeed(self.vehicle_id, self.speed)
+        super().release()
+
+    def stop(self) -> None:
+        """After a collision: brake at the friction limit, SUMO's brake if SUMO drives it."""
+        super().stop()
+        if self.released and self.vehicle_id in self.api.vehicle.getIDList():
+            brake_to_stop(self.api, self.vehicle_id)
+
+
+class BoundedRearEnd(EndingHazard, RearEndHazard):
     """A rear-end leader whose emergency brake ends (`cosim.drivers.HAZARDS_END`).
 
     It brakes as `RearEndHazard` does, but to a lower speed drawn per event, or to a
     standstill in `rear_end_stop_share` of the events, easing off the brake with its jerk so
     that it arrives there; it keeps that speed for `rear_end_hold` s (stands for
-    `rear_end_stop_time` s), then SUMO drives it on (`release`).
+    `rear_end_stop_time` s), then SUMO drives it on (`EndingHazard`).
     """
 
     def __init__(
@@ -366,31 +398,16 @@ class BoundedRearEnd(RearEndHazard):
                 return None
         return super().step(dt)
 
-    def stop(self) -> None:
-        """After a collision: brake at the friction limit, SUMO's brake if SUMO drives it."""
-        super().stop()
-        if self.released and self.vehicle_id in self.api.vehicle.getIDList():
-            brake_to_stop(self.api, self.vehicle_id)
 
-
-class BoundedIntrusion(LaneIntrusion):
+class BoundedIntrusion(EndingHazard, LaneIntrusion):
     """A cut-in or merge that completes (`cosim.drivers.HAZARDS_END`).
 
     The lane change is `LaneIntrusion`'s; the brake after it lasts `cut_in_brake_time` s.
-    Once the intruder is in the lane's centre and its brake is off, SUMO drives it on.
+    Once the intruder is in the lane's centre and its brake is off, SUMO drives it on
+    (`EndingHazard`).
     """
 
-    def __init__(
-        self,
-        api: Any,
-        vehicle_id: str,
-        rng: np.random.Generator,
-        p: HazardParams,
-        conflict_type: str,
-        lane_path: Path2D,
-        state: tuple[float, float, float, float, float],
-    ) -> None:
-        super().__init__(api, vehicle_id, rng, p, conflict_type, lane_path, state)
+    def _start(self, p: HazardParams, rng: np.random.Generator) -> None:
         self.brake_time = p.cut_in_brake_time.draw(rng)
         self.braked = 0.0
 
@@ -409,12 +426,6 @@ class BoundedIntrusion(LaneIntrusion):
             self.release()
             return None
         return super().step(dt)
-
-    def stop(self) -> None:
-        """After a collision: brake at the friction limit, SUMO's brake if SUMO drives it."""
-        super().stop()
-        if self.released and self.vehicle_id in self.api.vehicle.getIDList():
-            brake_to_stop(self.api, self.vehicle_id)
 
 
 def brake_to_stop(api: Any, vid: str) -> None:

@@ -87,6 +87,7 @@ def test_the_wheel_holds_every_module_net_checkpoint_marker_and_the_license(
     assert {"risk_aware_small.json", "risk_aware_small.safetensors"} <= set(CHECKPOINTS)
     for checkpoint in CHECKPOINTS:
         assert f"predictor/checkpoints/{checkpoint}" in names
+    assert "cosim/driver_profiles.csv" in names  # the v1 and v2 drivers (cosim.drivers)
     (license_file,) = [n for n in names if n.endswith(".dist-info/licenses/LICENSE")]
     text = zipfile.ZipFile(wheel).read(license_file).decode()
     assert text.startswith("MIT License") and "the riskaware-cosim authors" in text
