@@ -9,6 +9,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from cosim import nets
 from cosim.drivers import POPULATIONS, DriverProfile
 from cosim.hazards import Gauss, HazardParams
 from cosim.runner.config import HazardRunConfig
@@ -196,3 +197,26 @@ def test_v3_hazards_end_and_v2_hazards_do_not(tmp_path: Path) -> None:
     assert speed[-1] > speed[low] + 0.5  # accelerating again
     assert all(p.closed_loop for p in POPULATIONS["v3"])
     assert not any(p.closed_loop for p in POPULATIONS["v1"] + POPULATIONS["v2"])
+
+
+@pytest.mark.slow
+def test_a_hazard_handed_back_to_sumo_keeps_its_speed(tmp_path: Path) -> None:
+    # ring_merge, seed 0: two of the first 11 events' intruders were handed to SUMO with
+    # SUMO's own idea of their speed (its car-following's in the `moveToXY` steps), not the
+    # one their tracks recorded: a step of 0.53 and 0.76 m/s in one 0.05 s frame. Released
+    # at their own speed, no hazard's speed steps more than 0.5 m/s (10 m/s^2: harder than
+    # any braking of the hazards, 9.5 at most, the friction limit 8.8 and SUMO's emergency
+    # braking, 9), before its onset or after.
+    config = HazardRunConfig(hazards=11, seed=0, targets=8, drivers="v3")
+    simulate(HazardRun(nets.bundled("ring_merge"), config), tmp_path)
+    tracks = pq.read_table(tmp_path / "tracks.parquet").to_pydict()
+    steps: dict[int, list[tuple[int, float]]] = {}
+    for e, f, role, v in zip(
+        tracks["event_id"], tracks["frame"], tracks["role"], tracks["speed"], strict=True
+    ):
+        if role == "hazard":
+            steps.setdefault(e, []).append((f, v))
+    assert len(steps) == 11
+    for rows in steps.values():
+        speed = np.array([v for _, v in sorted(rows)])
+        assert np.abs(np.diff(speed)).max() <= 0.5
