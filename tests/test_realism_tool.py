@@ -11,7 +11,7 @@ import pytest
 
 from cosim.hazards import Gauss
 from tests.cosim.test_closed_loop import BRAKER, staged
-from tools.realism import FAST_AHEAD, START_UP, measure, standing_elsewhere, targets
+from tools.realism_measures import FAST_AHEAD, START_UP, measure, standing_elsewhere, targets
 
 
 def test_the_measures_of_a_staged_cut_in(tmp_path: Path) -> None:
