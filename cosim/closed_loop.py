@@ -308,13 +308,18 @@ class ClosedLoopDriver(EvasiveDriver):
         avoid = required_deceleration(v, ahead.speed, lead_decel, room)
         # Towards the lead's speed, slower while the gap is short of the safe one, over
         # OPEN_GAP_TIME (an adaptive-cruise law; the kinematic `avoid` covers emergencies);
-        # with room beyond the safe gap, faster: as fast as still lets it ease down to the
-        # lead's speed at `APPROACH_DECEL` within that room (a car seen standing far ahead
-        # is driven up to, not matched at once).
+        # with room beyond the safe gap, up to as fast as still lets it ease down at
+        # `APPROACH_DECEL` to the lead's speed within that room, or to a stand behind where
+        # a lead seen braking stops (a car seen standing far ahead is driven up to, not
+        # matched at once; one braking is not driven at).
         safe_room = room - self.profile.time_gap * v
         wanted_speed = ahead.speed + clip(safe_room / OPEN_GAP_TIME, -MAX_OPENING_SPEED, 0.0)
         if safe_room > 0.0:
-            wanted_speed = math.sqrt(ahead.speed**2 + 2.0 * APPROACH_DECEL * safe_room)
+            if lead_decel > 0.0:
+                approach = 2.0 * APPROACH_DECEL * (safe_room + ahead.speed**2 / (2.0 * lead_decel))
+            else:
+                approach = ahead.speed**2 + 2.0 * APPROACH_DECEL * safe_room
+            wanted_speed = max(wanted_speed, math.sqrt(approach))
         self.wanted_speed = wanted_speed
         keep = max((v - wanted_speed) / OPEN_GAP_RESPONSE, 0.0)
         ttc = max(ahead.gap, 0.0) / closing if closing > 0.0 else math.inf
