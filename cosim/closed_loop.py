@@ -16,12 +16,12 @@ how hard it may brake at most) but keeps looking at the scene once it has reacte
   time-to-collision above `RELEASE_TTC`, an emergency deceleration below `RELEASE_DECEL` and a
   time headway of at least `MIN_HEADWAY` (SUMO's ssm device's default conflict thresholds).
   It brakes again if the threat comes back; slower than before the onset, it pulls away
-  (`PULL_AWAY_ACCEL`) as far as the vehicle ahead lets it (up to one that stands far ahead,
-  at a speed it can ease down from at `APPROACH_DECEL`).
-- **The swerve.** A swerve due when the car is slower than `MIN_SWERVE_SPEED` is no lane change:
-  the driver dodges within its own lane, away from an intruder (`DODGE_OVER`), also where
-  no lane beside has room for a swerve; otherwise, or faster with no room, the swerve is
-  dropped and the driver brakes (a steering-only plan too).
+  (`PULL_AWAY_ACCEL`) unless the vehicle ahead is slower still and moving; up to one that
+  stands far ahead at a speed it can ease down from at `APPROACH_DECEL`.
+- **The swerve.** A swerve due when the car is slower than `MIN_SWERVE_SPEED` is no lane change: a
+  driver whose first action it is dodges within its own lane, away from an intruder
+  (`DODGE_OVER`); otherwise the swerve is dropped and the driver brakes (a steering-only
+  plan too).
 - **Hand-back.** A driver whose threat has been resolved, with the brake off, settled in
   its lane (the swerve's lane centre, or its place in its own lane: within `SETTLE_OFFSET`
   and `SETTLE_HEADING`) for `SETTLE_TIME` is `ready_to_hand_back`; `hand_back` then gives
@@ -76,10 +76,12 @@ PULL_AWAY_ACCEL = 1.5
 """Acceleration (m/s^2) with which a driver whose threat is resolved regains its speed."""
 PULL_AWAY_RESPONSE = 2.0
 """Seconds over which it closes the last of the difference to its speed before the onset."""
+STANDING_LEAD = 0.5
+"""A vehicle ahead slower than this (m/s) stands, for the approach (`APPROACH_DECEL`)."""
 APPROACH_DECEL = 1.0
-"""Deceleration (m/s^2) at which a driver plans to ease down to the speed of a slower vehicle
-ahead that is still beyond its safe gap (a gentle brake, below `RELEASE_DECEL`): how fast it
-may drive up to it (`ClosedLoopDriver._threat`). With a time gap of 1 s its time-to-collision
+"""Deceleration (m/s^2) at which a driver plans to ease down to a stand behind a vehicle that
+stands ahead beyond its safe gap (a gentle brake, below `RELEASE_DECEL`): how fast it may
+drive up to it (`ClosedLoopDriver._threat`). With a time gap of 1 s its time-to-collision
 stays above `RELEASE_TTC` on the way, so the approach itself is no threat."""
 CORRIDOR_LOOKAHEAD = 1.0
 """Seconds of lateral motion (the target's and the others') the path corridor looks ahead:
@@ -277,17 +279,17 @@ class ClosedLoopDriver(EvasiveDriver):
     def _decide_swerve(self) -> None:
         """Decide the planned swerve, now due (a lane change, a dodge or none).
 
-        A lane change with speed enough to get across, where there is a lane to swerve into
-        (`plan.steer_side`); slower, a dodge within its lane away from an intruder, whether
-        it braked first or not (braking and steering away together, as most drivers who
-        steer do); else none: it brakes from then on (a steering-only plan too, which had
-        no braking planned).
+        A lane change with speed enough to get across; slower, a dodge within its lane away
+        from an intruder if the swerve is its first action (one that braked first is slow
+        by now, and about to stand); else none: it brakes from then on (a steering-only plan
+        too, which had no braking planned).
         """
         self._swerve_decided = True
         v = self.state.speed
-        if v >= MIN_SWERVE_SPEED and self.plan.steer_side != 0:
+        if v >= MIN_SWERVE_SPEED:
             return
-        if v < MIN_SWERVE_SPEED and self.intruder_side != 0 and v >= MIN_DODGE_SPEED:
+        steering_first = self.plan.steer_start <= self.plan.brake_start
+        if steering_first and self.intruder_side != 0 and v >= MIN_DODGE_SPEED:
             # Its side on the marking plus `DODGE_OVER`, at least the place it holds.
             edge = 0.5 * (self.lane_width - self.width) + DODGE_OVER
             self.swerve_offset = -self.intruder_side * max(edge, abs(self.hold_offset))
@@ -308,13 +310,12 @@ class ClosedLoopDriver(EvasiveDriver):
         avoid = required_deceleration(v, ahead.speed, lead_decel, room)
         # Towards the lead's speed, slower while the gap is short of the safe one, over
         # OPEN_GAP_TIME (an adaptive-cruise law; the kinematic `avoid` covers emergencies);
-        # with room beyond the safe gap, up to as fast as still lets it ease down at
-        # `APPROACH_DECEL` to the lead's speed within that room, or to a stand behind where
-        # a lead seen braking stops (a car seen standing far ahead is driven up to, not
-        # matched at once; one braking is not driven at).
+        # behind a lead that (nearly) stands, with room beyond the safe gap, up to as fast
+        # as still lets it ease down at `APPROACH_DECEL` to a stand behind it (a car seen
+        # standing far ahead is driven up to, not crept towards at walking pace).
         safe_room = room - self.profile.time_gap * v
         wanted_speed = ahead.speed + clip(safe_room / OPEN_GAP_TIME, -MAX_OPENING_SPEED, 0.0)
-        if safe_room > 0.0:
+        if safe_room > 0.0 and ahead.speed < STANDING_LEAD:
             if lead_decel > 0.0:
                 approach = 2.0 * APPROACH_DECEL * (safe_room + ahead.speed**2 / (2.0 * lead_decel))
             else:
@@ -334,9 +335,10 @@ class ClosedLoopDriver(EvasiveDriver):
         """What the threat needs (`observe`), at most the plan's deceleration within friction.
 
         Once it is resolved the brake is off; a driver slower than it drove before the onset
-        pulls away again (`PULL_AWAY_ACCEL`), up to that speed and no faster than the vehicle
-        ahead lets it (`wanted_speed`): a car stopped behind a queue that moves on drives on,
-        and finishes its swerve; one stopped well behind a car that stands drives up to it.
+        pulls away again (`PULL_AWAY_ACCEL`), up to that speed, unless the vehicle ahead is
+        slower still and moving: a car stopped behind a queue that moves on drives on, and
+        finishes its swerve; one stopped well behind a car that stands drives up to it, no
+        faster than `wanted_speed`.
         """
         if braking and not self.resolved:
             return (
@@ -347,7 +349,9 @@ class ClosedLoopDriver(EvasiveDriver):
         want = 0.0
         v = self.state.speed
         goal = min(self.cruise_speed, self.wanted_speed)
-        if self.resolved and self.need < BRAKE_FLOOR and v < goal:
+        # A moving vehicle ahead slower than itself it keeps behind at the gap it has.
+        ahead_slower = self.ahead is not None and STANDING_LEAD <= self.ahead.speed <= v
+        if self.resolved and self.need < BRAKE_FLOOR and v < goal and not ahead_slower:
             want = min(PULL_AWAY_ACCEL, (goal - v) / PULL_AWAY_RESPONSE)
         return want, self.profile.brake_jerk, RELEASE_JERK
 

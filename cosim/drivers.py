@@ -246,14 +246,9 @@ class ReactionPlan:
 
 
 def draw_plan(profile: DriverProfile, rng: np.random.Generator, steer_side: int) -> ReactionPlan:
-    """Draw a reaction to a hazard; `steer_side` is where there is room (0: nowhere).
-
-    Without room an open-loop driver can only brake; a `closed_loop` one keeps its plan and
-    decides when its swerve is due (`cosim.closed_loop`: slow, it can still dodge within
-    its lane; else it brakes).
-    """
+    """Draw a reaction to a hazard; `steer_side` is where there is room (0: nowhere)."""
     mix = np.asarray(profile.maneuver_mix)
-    if steer_side == 0 and not profile.closed_loop:
+    if steer_side == 0:  # no room to swerve: the driver can only brake
         mix = np.array([1.0, 0.0, 0.0, 0.0])
     maneuver = MANEUVERS[int(rng.choice(4, p=mix / mix.sum()))]
     reaction = float(profile.reaction_median * math.exp(rng.normal(0.0, profile.reaction_log_sd)))
