@@ -370,9 +370,8 @@ def table_ii_notes(folders: dict[str, Path], shares: dict[str, list[Share]]) -> 
         f"{n('v3', 'braking_only')}, v2 {n('v2', 'braking_only', net='urban_intersection')} of "
         f"{n('v2', 'braking_only')}), where targets drive at 5-7 m/s: a v3 driver slower than "
         "7 m/s when its swerve is due changes no lane (it would stand across two lanes of a "
-        "queue) but dodges within its lane, away from an intruder, whether it braked first or "
-        "not; from a rear-end lead, or below 3 m/s, it only brakes. The paper's drives had no "
-        "such street.",
+        "queue); one whose first action the swerve is dodges within its lane, one that braked "
+        "first, by then nearly standing, only brakes. The paper's drives had no such street.",
     ]
     return lines
 
