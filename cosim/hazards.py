@@ -81,7 +81,9 @@ class HazardParams:
         lateral_threshold: offset (m) from its lane centre that marks a cut-in/merge onset.
         rear_end_stop_share: with hazards that end (`cosim.drivers.HAZARDS_END`), the share
             of rear-end leaders that brake to a standstill; the others brake to
-            `rear_end_end_speed` x their speed at the trigger.
+            `rear_end_end_speed` x their speed at the trigger. Half: the one rear-end the
+            paper describes brakes to a stop (its Scenario I); with 0.3, 23 % of v3's
+            rear-end events collided against v2's 33 % (docs/events.md).
         rear_end_end_speed: the lower speed a leader that does not stop brakes to, as a
             fraction of its speed.
         rear_end_hold: seconds it keeps that speed before SUMO drives it on.
@@ -115,9 +117,6 @@ class HazardParams:
     cut_in_decel: Gauss = Gauss(2.0, 1.2, 0.0, 5.0)
     decel_threshold: Gauss = Gauss(4.0, 1.0, 2.0, 6.5)
     lateral_threshold: Gauss = Gauss(0.9, 0.35, 0.3, 1.6)
-    # Half: the paper's one rear-end it describes brakes to a stop (its Scenario I), and a
-    # lead that stops is the harder case for the follower (it must stop too); 0.3 left v3
-    # with a quarter fewer rear-end collisions than v2's leads that brake on (docs/realism.md).
     rear_end_stop_share: float = 0.5
     rear_end_end_speed: Gauss = Gauss(0.3, 0.15, 0.1, 0.7)
     rear_end_hold: Gauss = Gauss(1.0, 0.5, 0.3, 2.5)
