@@ -16,7 +16,8 @@ how hard it may brake at most) but keeps looking at the scene once it has reacte
   time-to-collision above `RELEASE_TTC`, an emergency deceleration below `RELEASE_DECEL` and a
   time headway of at least `MIN_HEADWAY` (SUMO's ssm device's default conflict thresholds).
   It brakes again if the threat comes back; slower than before the onset, it pulls away
-  (`PULL_AWAY_ACCEL`) unless the vehicle ahead is slower still.
+  (`PULL_AWAY_ACCEL`) unless the vehicle ahead is slower still and moving; up to one that
+  stands far ahead at a speed it can ease down from at `APPROACH_DECEL`.
 - **The swerve.** A swerve due when the car is slower than `MIN_SWERVE_SPEED` is no lane change: a
   driver whose first action it is dodges within its own lane, away from an intruder
   (`DODGE_OVER`); otherwise the swerve is dropped and the driver brakes (a steering-only
@@ -75,6 +76,13 @@ PULL_AWAY_ACCEL = 1.5
 """Acceleration (m/s^2) with which a driver whose threat is resolved regains its speed."""
 PULL_AWAY_RESPONSE = 2.0
 """Seconds over which it closes the last of the difference to its speed before the onset."""
+STANDING_LEAD = 0.5
+"""A vehicle ahead slower than this (m/s) stands, for the approach (`APPROACH_DECEL`)."""
+APPROACH_DECEL = 1.0
+"""Deceleration (m/s^2) at which a driver plans to ease down to a stand behind a vehicle that
+stands ahead beyond its safe gap (a gentle brake, below `RELEASE_DECEL`): how fast it may
+drive up to it (`ClosedLoopDriver._threat`). With a time gap of 1 s its time-to-collision
+stays above `RELEASE_TTC` on the way, so the approach itself is no threat."""
 CORRIDOR_LOOKAHEAD = 1.0
 """Seconds of lateral motion (the target's and the others') the path corridor looks ahead:
 an intruder about to enter the lane is already ahead on the path."""
@@ -199,6 +207,8 @@ class ClosedLoopDriver(EvasiveDriver):
         super().__post_init__()
         self.ahead = None
         self.need = 0.0
+        self.wanted_speed = math.inf
+        """The speed (m/s) the vehicle ahead allows (`_threat`; inf: nothing ahead)."""
         self.resolved = False
         self.ready_to_hand_back = False
         self.intruder_side = 0
@@ -224,7 +234,7 @@ class ClosedLoopDriver(EvasiveDriver):
         s = self.state
         if self.stopped or t < self.reaction_start:
             return  # not reacting yet (or after a contact): nothing changes
-        s_own, d_own, path_heading = self.path.project(s.x, s.y)
+        s_own, d_own, path_heading = self._project(s.x, s.y)
         if not self._swerve_decided and t >= self.plan.steer_start:
             self._decide_swerve()
         if self._dodging and s.speed < STOP_DODGE_SPEED:
@@ -290,6 +300,7 @@ class ClosedLoopDriver(EvasiveDriver):
 
     def _threat(self, ahead: Ahead | None) -> tuple[float, bool]:
         """(deceleration wanted for a safe gap, whether the threat is resolved)."""
+        self.wanted_speed = math.inf
         if ahead is None:
             return 0.0, True
         v = self.state.speed
@@ -298,9 +309,19 @@ class ClosedLoopDriver(EvasiveDriver):
         room = ahead.gap - STANDSTILL_GAP
         avoid = required_deceleration(v, ahead.speed, lead_decel, room)
         # Towards the lead's speed, slower while the gap is short of the safe one, over
-        # OPEN_GAP_TIME (an adaptive-cruise law; the kinematic `avoid` covers emergencies).
+        # OPEN_GAP_TIME (an adaptive-cruise law; the kinematic `avoid` covers emergencies);
+        # behind a lead that (nearly) stands, with room beyond the safe gap, up to as fast
+        # as still lets it ease down at `APPROACH_DECEL` to a stand behind it (a car seen
+        # standing far ahead is driven up to, not crept towards at walking pace).
         safe_room = room - self.profile.time_gap * v
         wanted_speed = ahead.speed + clip(safe_room / OPEN_GAP_TIME, -MAX_OPENING_SPEED, 0.0)
+        if safe_room > 0.0 and ahead.speed < STANDING_LEAD:
+            if lead_decel > 0.0:
+                approach = 2.0 * APPROACH_DECEL * (safe_room + ahead.speed**2 / (2.0 * lead_decel))
+            else:
+                approach = ahead.speed**2 + 2.0 * APPROACH_DECEL * safe_room
+            wanted_speed = max(wanted_speed, math.sqrt(approach))
+        self.wanted_speed = wanted_speed
         keep = max((v - wanted_speed) / OPEN_GAP_RESPONSE, 0.0)
         ttc = max(ahead.gap, 0.0) / closing if closing > 0.0 else math.inf
         headway = ahead.gap / v if v > 0.1 else math.inf
@@ -314,8 +335,10 @@ class ClosedLoopDriver(EvasiveDriver):
         """What the threat needs (`observe`), at most the plan's deceleration within friction.
 
         Once it is resolved the brake is off; a driver slower than it drove before the onset
-        pulls away again (`PULL_AWAY_ACCEL`), unless the vehicle ahead is slower still: a car
-        stopped behind a queue that moves on drives on, and finishes its swerve.
+        pulls away again (`PULL_AWAY_ACCEL`), up to that speed, unless the vehicle ahead is
+        slower still and moving: a car stopped behind a queue that moves on drives on, and
+        finishes its swerve; one stopped well behind a car that stands drives up to it, no
+        faster than `wanted_speed`.
         """
         if braking and not self.resolved:
             return (
@@ -325,9 +348,11 @@ class ClosedLoopDriver(EvasiveDriver):
             )
         want = 0.0
         v = self.state.speed
-        ahead_slower = self.ahead is not None and self.ahead.speed <= v
-        if self.resolved and self.need < BRAKE_FLOOR and v < self.cruise_speed and not ahead_slower:
-            want = min(PULL_AWAY_ACCEL, (self.cruise_speed - v) / PULL_AWAY_RESPONSE)
+        goal = min(self.cruise_speed, self.wanted_speed)
+        # A moving vehicle ahead slower than itself it keeps behind at the gap it has.
+        ahead_slower = self.ahead is not None and STANDING_LEAD <= self.ahead.speed <= v
+        if self.resolved and self.need < BRAKE_FLOOR and v < goal and not ahead_slower:
+            want = min(PULL_AWAY_ACCEL, (goal - v) / PULL_AWAY_RESPONSE)
         return want, self.profile.brake_jerk, RELEASE_JERK
 
 
