@@ -506,6 +506,12 @@ def test_ctrl_c_at_any_moment_of_the_start_is_never_a_traceback(tmp_path: Path) 
     for name, cmd in entry_points(tmp_path).items():
         for after in [0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5, 0.8, 1.2]:
             proc = signalled(cmd, signal.SIGINT, after)
+            if proc.returncode == -signal.SIGINT:
+                # Sent as Python finalised a finished command: `_PySignal_Fini` has put the
+                # default disposition back, so the signal ends the process itself. The
+                # command's output is whole and nothing is said: a stop too late to matter.
+                assert proc.stderr == "" and "urban_intersection" in proc.stdout, (name, proc)
+                continue
             assert proc.returncode in (130, 0), (name, after, proc.stderr)
             assert "Traceback" not in proc.stderr, (name, after, proc.stderr)
             assert len(error_lines(proc.stderr)) <= 1, (name, after, proc.stderr)
