@@ -29,9 +29,9 @@ the event's target, with the history and warning state the shadow had at the tri
 
 from __future__ import annotations
 
+import json
 import math
 import os
-import pickle
 import signal
 import traceback
 from collections.abc import Collection, Mapping, Sequence
@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pyarrow as pa
 
 import risk
 from cosim.nets import NetSpec
@@ -197,6 +198,42 @@ def _track_deviation(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
     return worst
 
 
+def _replay_message(
+    outcome: Outcome | None = None,
+    tracks: Mapping[str, Any] | None = None,
+    error: str | None = None,
+) -> bytes:
+    """What a replay's child sends back: a JSON line, then its tracks as an Arrow IPC stream.
+
+    No pickle: nothing this project reads may run code on loading (test_bad_files), and a
+    plain format keeps the pipe's contents readable.
+    """
+    head = {"outcome": asdict(outcome) if outcome is not None else None, "error": error}
+    body = b""
+    if tracks is not None:
+        table = pa.table({k: np.asarray(v) for k, v in tracks.items()})
+        sink = pa.BufferOutputStream()
+        with pa.ipc.new_stream(sink, table.schema) as writer:
+            writer.write_table(table)
+        body = sink.getvalue().to_pybytes()
+    # numpy scalars (a table row's values) as their Python numbers
+    return json.dumps(head, default=lambda v: v.item()).encode() + b"\n" + body
+
+
+def _read_replay_message(
+    data: bytes,
+) -> tuple[Outcome | None, Mapping[str, Any] | None, str | None]:
+    """`_replay_message`'s (outcome, tracks columns as arrays, error) back from its bytes."""
+    line, _, body = data.partition(b"\n")
+    head = json.loads(line)
+    outcome = Outcome(**head["outcome"]) if head["outcome"] is not None else None
+    tracks = None
+    if body:
+        table = pa.ipc.open_stream(pa.py_buffer(body)).read_all()
+        tracks = {c: table[c].to_numpy(zero_copy_only=False) for c in table.column_names}
+    return outcome, tracks, head["error"]
+
+
 def contact_cost(
     frames: Sequence[Frame], target: str, partner: str, collision_time: float
 ) -> float:
@@ -326,9 +363,9 @@ class PairedRun(HazardRun):
         if pid == 0:  # the child: never returns
             os.close(read)
             try:
-                payload = pickle.dumps(("ok", self._live(ev, name)))
+                payload = _replay_message(*self._live(ev, name))
             except BaseException:
-                payload = pickle.dumps(("error", traceback.format_exc()))
+                payload = _replay_message(error=traceback.format_exc())
             with os.fdopen(write, "wb") as pipe:
                 pipe.write(payload)
             os._exit(0)
@@ -339,13 +376,12 @@ class PairedRun(HazardRun):
         self.paired.replay_seconds[name] += time.perf_counter() - t0
         if not data:
             raise ReplayError(f"the replay of event {ev.event_id} with {name} died ({status})")
-        kind, value = pickle.loads(data)
-        if kind == "error":
-            raise ReplayError(f"the replay of event {ev.event_id} with {name} failed:\n{value}")
-        outcome, tracks = value
+        outcome, tracks, error = _read_replay_message(data)
+        if error is not None or outcome is None:
+            raise ReplayError(f"the replay of event {ev.event_id} with {name} failed:\n{error}")
         if name == NO_ASSIST and tracks is not None:
             self._none_tracks[ev.event_id] = tracks
-        return outcome  # type: ignore[no-any-return]
+        return outcome
 
     def _live(self, ev: ActiveEvent, name: str) -> tuple[Outcome, Mapping[str, Any] | None]:
         """In the child: live `ev` to its window's end with assist `name` (None: none).

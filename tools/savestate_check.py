@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import pickle
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
+import pyarrow as pa
 
 from cosim import nets
 from cosim.simulation import _SIM_VARS, Frame, Simulation
@@ -30,7 +31,36 @@ def record(sim: Simulation, steps: int) -> list[Frame]:
     return [sim.step() for _ in range(steps)]
 
 
-def difference(a: Sequence[Frame], b: Sequence[Frame]) -> tuple[float, float, int]:
+def to_wire(frames: Sequence[Frame]) -> bytes:
+    """The frames' vehicle ids, positions and speeds as an Arrow IPC stream (no pickle)."""
+    table = pa.table(
+        {
+            "frame": np.repeat(np.arange(len(frames)), [len(f.vehicle_id) for f in frames]),
+            **{
+                c: np.concatenate([np.asarray(getattr(f, c)) for f in frames])
+                for c in ("vehicle_id", "x", "y", "speed")
+            },
+        }
+    )
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table)
+    return bytes(sink.getvalue().to_pybytes())
+
+
+def from_wire(data: bytes, n: int) -> list[SimpleNamespace]:
+    """`to_wire`'s `n` frames back, each with `vehicle_id`, `x`, `y`, `speed` arrays."""
+    table = pa.ipc.open_stream(pa.py_buffer(data)).read_all()
+    cols = {c: table[c].to_numpy(zero_copy_only=False) for c in table.column_names}
+    return [
+        SimpleNamespace(**{c: v[cols["frame"] == i] for c, v in cols.items() if c != "frame"})
+        for i in range(n)
+    ]
+
+
+def difference(
+    a: Sequence[Frame | SimpleNamespace], b: Sequence[Frame | SimpleNamespace]
+) -> tuple[float, float, int]:
     """(largest position difference (m), largest speed difference (m/s), vehicles compared)."""
     pos, speed, seen = 0.0, 0.0, set()
     for fa, fb in zip(a, b, strict=True):
@@ -63,11 +93,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if pid == 0:  # the forked copy lives the same stretch and sends it back
             os.close(read)
             with os.fdopen(write, "wb") as pipe:
-                pipe.write(pickle.dumps(record(sim, args.steps)))
+                pipe.write(to_wire(record(sim, args.steps)))
             os._exit(0)
         os.close(write)
         with os.fdopen(read, "rb") as pipe:
-            forked = pickle.loads(pipe.read())
+            forked = from_wire(pipe.read(), args.steps)
         os.waitpid(pid, 0)
         first = record(sim, args.steps)
         sim.api.simulation.loadState(state)
