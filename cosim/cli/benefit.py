@@ -69,7 +69,7 @@ def benefit_command(
             choose_assist(name)
         except (ValueError, OSError) as err:
             fail(f"--assists {name}: {err}", 2)
-    from cosim.benefit import outcomes_of, plan_shards, run_shard
+    from cosim.benefit_shards import outcomes_of, plan_shards, run_shard
     from cosim.benefit_table import benefit_table, markdown, pair
     from predictor.contract.files import write_json_atomic, write_text_atomic
 
