@@ -6,9 +6,11 @@ one batched call (`predictor.samples.samples_from_history`, the conversion train
 When an event's window ends, its predictions are scored against what happened: minADE/minFDE
 of the prediction made at the onset, and the estimated collision probability P
 (`shared/spec/metrics.md`: the top-6 modes of the target against every other vehicle's
-ground-truth future) of every prediction made during the event, which gives the
-collision-warning lead time (first P > 0.5 to the contact) and the false alarms (P > 0.5 in
-an event without collision).
+ground-truth future) of every prediction made during the event, which gives the collision
+warning of `shared/spec/metrics.md` (P >= tau for n consecutive 0.1 s steps, the rule
+`cosim.assist.DEFAULT_RULES` holds for the predictor): its lead time (first raised warning
+from 2 s before the onset to the contact) and its false alarms (a warning raised from 2 s
+before to 5 s after the onset of an event without collision).
 """
 
 from __future__ import annotations
@@ -25,10 +27,11 @@ import pyarrow as pa
 
 from cosim.history import HistoryBuffer
 from cosim.simulation import Frame
+from cosim.warning import WARNING_STRIDE, WarningRule
 from predictor.baselines import PHYSICS_MODELS, PhysicsPredictor
 from predictor.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
 from predictor.config import DEFAULT_RUNTIME, TaskConfig
-from predictor.contract.window import STEP_LENGTH, WINDOW, WINDOW_BEFORE
+from predictor.contract.window import STEP_LENGTH, WINDOW, WINDOW_AFTER, WINDOW_BEFORE
 from predictor.metrics import min_ade, min_fde, top_k
 from predictor.prediction import Predictor
 from predictor.safety import collision_probability
@@ -43,8 +46,19 @@ from predictor.samples import (
     to_agent_frame,
 )
 
-WARNING_THRESHOLD = 0.5
-"""A predicted collision probability above this is a collision warning."""
+EARLIEST_WARNING = -2.0
+"""Seconds before the onset from which a raised warning counts for its event (the spec's)."""
+
+
+def warning_rule(predictor: str) -> WarningRule:
+    """The warning rule of a run's predictor: the one `--assist` uses for it.
+
+    A physics model takes constant velocity's (`cv`), a checkpoint the shipped risk-aware
+    model's, as `cosim.assist.choose_assist` does for a checkpoint path.
+    """
+    from cosim.assist import DEFAULT_RULES
+
+    return DEFAULT_RULES["cv" if predictor in PHYSICS_MODELS else "risk_aware"]
 
 
 # ---------------------------------------------------------------- the predictor
@@ -148,9 +162,10 @@ class EventScore:
             was not predicted.
         steps: `(S,)` the steps predicted during the event (trigger to contact or window end).
         p_collision: `(S,)` the estimated collision probability of each.
-        lead_time: seconds from the first P > 0.5 to the contact (collision events warned in
-            time), else None.
-        false_alarm: an event without collision where P exceeded 0.5.
+        lead_time: seconds from the first raised warning (the run's `WarningRule`, from 2 s
+            before the onset) to the contact (collision events warned in time), else None.
+        false_alarm: an event without collision with a warning raised from 2 s before to
+            5 s after its onset.
     """
 
     event_id: int
@@ -169,6 +184,7 @@ class OnlineMetrics:
 
     predictor: str = "none"
     warning: str | None = None
+    warning_rule: str = ""
     predicted_steps: int = 0
     predictions: int = 0
     predict_seconds: float = 0.0
@@ -218,7 +234,7 @@ class OnlineMetrics:
             f"predictor {self.predictor}: {self.predicted_steps} steps predicted "
             f"({ms:.1f} ms per batched call); at the onsets of {self.events} events minADE "
             f"{self.onset_min_ade:.2f} m, minFDE {self.onset_min_fde:.2f} m\n"
-            f"collision warning (P > {WARNING_THRESHOLD}): {self.collisions_warned} of "
+            f"collision warning ({self.warning_rule}): {self.collisions_warned} of "
             f"{self.collisions} collisions warned, mean lead time {self.mean_lead_time:.2f} s; "
             f"false alarms {self.false_alarms} of {self.non_collisions} events without "
             f"collision ({100 * self.false_alarm_rate:.0f}%)"
@@ -241,7 +257,14 @@ class PredictionLoop:
         self.lanes: LanePoints = resample_lanes(lanes, self.task.polyline_spacing)
         span = int(self.task.stride * (self.task.history_steps - 1) + 1)
         self.history = HistoryBuffer(span)
-        self.metrics = OnlineMetrics(predictor=choice.name, warning=choice.warning)
+        self.rule = warning_rule(choice.name)
+        self.metrics = OnlineMetrics(
+            predictor=choice.name,
+            warning=choice.warning,
+            warning_rule=(
+                f"P >= {self.rule.threshold:g} for {self.rule.consecutive} steps of 0.1 s"
+            ),
+        )
         # Per target, its recent predictions (one event window's worth), for scoring.
         self._recent: dict[str, deque[tuple[int, Any, Any, Any]]] = {}
 
@@ -345,10 +368,14 @@ class PredictionLoop:
         p = np.zeros(len(made))
         if made:
             p = self._collision_probability(window, made, first)
+        raised = self._raised(steps, p, onset_step)
+        t = (raised - onset_step) * STEP_LENGTH  # (W,) s after the onset
         lead = None
-        warned = np.flatnonzero(p > WARNING_THRESHOLD)
-        if collision_time is not None and warned.size:
-            lead = round((end - int(steps[warned[0]])) * STEP_LENGTH, 10)
+        if collision_time is not None:
+            warned = raised[(t >= EARLIEST_WARNING - 1e-9) & (raised < end)]
+            if warned.size:
+                lead = round((end - int(warned[0])) * STEP_LENGTH, 10)
+        alarmed = (t >= EARLIEST_WARNING - 1e-9) & (t <= WINDOW_AFTER * STEP_LENGTH + 1e-9)
         score = EventScore(
             event_id=event_id,
             collision=collision_time is not None,
@@ -357,10 +384,25 @@ class PredictionLoop:
             steps=steps,
             p_collision=p,
             lead_time=lead,
-            false_alarm=collision_time is None and bool(warned.size),
+            false_alarm=collision_time is None and bool(alarmed.any()),
         )
         self.metrics.add(score)
         return score
+
+    def _raised(self, steps: Any, p: Any, onset_step: int) -> Any:
+        """The steps `(W,)` at which the run's warning rule is raised.
+
+        The rule counts 0.1 s warning steps (`cosim.warning.WARNING_STRIDE` loop steps, on
+        the onset's grid); a grid step without a prediction breaks a run of them.
+        """
+        on_grid = (steps - onset_step) % WARNING_STRIDE == 0
+        gs, gp = steps[on_grid], p[on_grid]
+        if not gs.size:
+            return np.zeros(0, np.int64)
+        grid = np.arange(gs[0], gs[-1] + 1, WARNING_STRIDE)
+        scores = np.full(grid.size, np.nan)
+        scores[(gs - gs[0]) // WARNING_STRIDE] = gp
+        return grid[self.rule.active(scores)]
 
     def _future_index(self, at: int) -> Any:
         """Window frame indices of the future steps of a prediction made at index `at`."""

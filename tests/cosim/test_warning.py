@@ -110,3 +110,26 @@ def test_constant_velocity_p_warns_of_a_standing_car_ahead_and_not_beside(road: 
 def test_route_edges_skip_junctions_and_repeats() -> None:
     lanes = ["a_0", "a_1", ":j_0_0", None, "b_0", "b_0", "a_0"]
     assert route_edges(lanes) == ["a", "b", "a"]
+
+
+def test_the_runs_online_warning_is_the_rule_on_the_onsets_grid() -> None:
+    # `cosim run`'s printed warning: P >= tau for n steps of 0.1 s (every second loop step,
+    # counted from the onset), a step without a prediction breaking the run, not any P > 0.5.
+    from types import SimpleNamespace
+
+    from cosim.online_prediction import PredictionLoop, warning_rule
+
+    assert warning_rule("cv") == warning_rule("ca") != warning_rule("some/checkpoint.json")
+    loop = SimpleNamespace(rule=WarningRule(0.5, 3))
+    steps = np.arange(0, 41)
+    p = np.zeros(steps.size)
+    p[10:15] = 0.9  # grid steps 10, 12, 14 (the onset at 20 is on the grid): 3 in a row
+    raised = PredictionLoop._raised(loop, steps, p, 20)  # type: ignore[arg-type]
+    assert raised.tolist() == [14]
+    p[13:15] = 0.9
+    p[11] = 0.0  # the odd loop steps are not warning steps: still raised at 14
+    assert PredictionLoop._raised(loop, steps, p, 20).tolist() == [14]  # type: ignore[arg-type]
+    gap = steps != 12  # grid step 12 not predicted: the run is broken
+    assert PredictionLoop._raised(loop, steps[gap], p[gap], 20).size == 0  # type: ignore[arg-type]
+    p[:] = 0.9
+    assert PredictionLoop._raised(loop, steps, p, 20).tolist() == list(range(4, 41, 2))  # type: ignore[arg-type]
