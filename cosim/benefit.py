@@ -198,6 +198,19 @@ def _track_deviation(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
     return worst
 
 
+def table_bytes(table: pa.Table) -> bytes:
+    """`table` as an Arrow IPC stream: what a forked child sends its parent (no pickle)."""
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table)
+    return bytes(sink.getvalue().to_pybytes())
+
+
+def table_from_bytes(data: bytes) -> pa.Table:
+    """`table_bytes`' table back."""
+    return pa.ipc.open_stream(pa.py_buffer(data)).read_all()
+
+
 def _replay_message(
     outcome: Outcome | None = None,
     tracks: Mapping[str, Any] | None = None,
@@ -211,11 +224,7 @@ def _replay_message(
     head = {"outcome": asdict(outcome) if outcome is not None else None, "error": error}
     body = b""
     if tracks is not None:
-        table = pa.table({k: np.asarray(v) for k, v in tracks.items()})
-        sink = pa.BufferOutputStream()
-        with pa.ipc.new_stream(sink, table.schema) as writer:
-            writer.write_table(table)
-        body = sink.getvalue().to_pybytes()
+        body = table_bytes(pa.table({k: np.asarray(v) for k, v in tracks.items()}))
     # numpy scalars (a table row's values) as their Python numbers
     return json.dumps(head, default=lambda v: v.item()).encode() + b"\n" + body
 
@@ -229,7 +238,7 @@ def _read_replay_message(
     outcome = Outcome(**head["outcome"]) if head["outcome"] is not None else None
     tracks = None
     if body:
-        table = pa.ipc.open_stream(pa.py_buffer(body)).read_all()
+        table = table_from_bytes(body)
         tracks = {c: table[c].to_numpy(zero_copy_only=False) for c in table.column_names}
     return outcome, tracks, head["error"]
 

@@ -23,6 +23,7 @@ import numpy as np
 import pyarrow as pa
 
 from cosim import nets
+from cosim.benefit import table_bytes, table_from_bytes
 from cosim.simulation import _SIM_VARS, Frame, Simulation
 
 
@@ -42,15 +43,12 @@ def to_wire(frames: Sequence[Frame]) -> bytes:
             },
         }
     )
-    sink = pa.BufferOutputStream()
-    with pa.ipc.new_stream(sink, table.schema) as writer:
-        writer.write_table(table)
-    return bytes(sink.getvalue().to_pybytes())
+    return table_bytes(table)
 
 
 def from_wire(data: bytes, n: int) -> list[SimpleNamespace]:
     """`to_wire`'s `n` frames back, each with `vehicle_id`, `x`, `y`, `speed` arrays."""
-    table = pa.ipc.open_stream(pa.py_buffer(data)).read_all()
+    table = table_from_bytes(data)
     cols = {c: table[c].to_numpy(zero_copy_only=False) for c in table.column_names}
     return [
         SimpleNamespace(**{c: v[cols["frame"] == i] for c, v in cols.items() if c != "frame"})
