@@ -12,6 +12,8 @@ how hard it may brake at most) but keeps looking at the scene once it has reacte
   before `STANDSTILL_GAP` is left (`cosim.ssm.required_deceleration`, the lead's braking
   included once it brakes harder than `LEAD_BRAKING`), and the one that brings it to the
   lead's speed, slower by what reopens its `profile.time_gap` over `OPEN_GAP_TIME`.
+- **Off the throttle.** Once it has reacted, and while the threat lasts, the car coasts
+  (`COAST_DECEL`) when it does not brake harder: a swerve without braking slows a little.
 - **The brake comes off when the threat is resolved**: nothing ahead on its path, or a
   time-to-collision above `RELEASE_TTC`, an emergency deceleration below `RELEASE_DECEL` and a
   time headway of at least `MIN_HEADWAY` (SUMO's ssm device's default conflict thresholds).
@@ -72,6 +74,10 @@ LEAD_BRAKING = 1.5
 the driver then expects it to go on braking to a stop."""
 RELEASE_JERK = 10.0
 """How fast (m/s^3) the brake comes off (and the throttle goes on)."""
+COAST_DECEL = 0.6
+"""Deceleration (m/s^2) of a car whose driver is off the throttle and not braking (engine
+braking and drag at road speeds): a driver who has reacted takes the foot off the throttle
+while the threat lasts, a swerve too (v1's and v2's held their speed to the hundredth)."""
 PULL_AWAY_ACCEL = 1.5
 """Acceleration (m/s^2) with which a driver whose threat is resolved regains its speed."""
 PULL_AWAY_RESPONSE = 2.0
@@ -117,6 +123,16 @@ intruder: wheels on the line, the car still on its own lane."""
 MIN_REACH = 40.0
 """The driver looks at least this far ahead (m), else `REACH_TIME` s at its speed."""
 REACH_TIME = 4.0
+ADAPT_DECEL = 2.0
+"""At most this deceleration (m/s^2) a resolved driver slows with to what SUMO would drive."""
+ADAPT_RESPONSE = 0.5
+"""Seconds in which it closes the difference to that speed."""
+HANDBACK_DECEL = 3.0
+"""SUMO takes a car over only if its own model would brake no harder than this (m/s^2) at
+once: with SUMO's `decel` (4.5) there, 38 of 287 hand-backs braked at 4.5 m/s^2 from the
+first step, from a car that was coasting or pulling away the step before."""
+LEADER_LOOKAHEAD = 150.0
+"""Metres ahead within which SUMO's leader of a car handed back is asked for (`hand_back`)."""
 
 
 @dataclass(frozen=True)
@@ -217,6 +233,9 @@ class ClosedLoopDriver(EvasiveDriver):
         self._calm_for = 0.0
         self._swerve_decided = False
         self._dodging = False
+        self.sumo_speed = math.inf
+        """What SUMO's own model would drive (m/s), set by the runner once the threat is
+        resolved: the resolved driver adapts to it (`ADAPT_DECEL`) to be handed back."""
         self.cruise_speed = self.state.speed
         """Its speed when it took over at the onset: what it pulls away to."""
         self.reaction_start = min(self.plan.brake_start, self.plan.steer_start)
@@ -340,15 +359,23 @@ class ClosedLoopDriver(EvasiveDriver):
         finishes its swerve; one stopped well behind a car that stands drives up to it, no
         faster than `wanted_speed`.
         """
+        # Once it has reacted, off the throttle while the threat lasts (`COAST_DECEL`).
+        coasting = not self.resolved and self._since_onset() >= self.reaction_start
+        coast = COAST_DECEL if coasting and self.state.speed > 0.0 else 0.0
         if braking and not self.resolved:
             return (
-                -min(self.need, self.plan.brake_decel, self.limits.mu * G),
+                -max(min(self.need, self.plan.brake_decel, self.limits.mu * G), coast),
                 (self.profile.brake_jerk),
                 RELEASE_JERK,
             )
-        want = 0.0
+        want = -coast
         v = self.state.speed
-        goal = min(self.cruise_speed, self.wanted_speed)
+        goal = min(self.cruise_speed, self.wanted_speed, self.sumo_speed)
+        if self.resolved and v > self.sumo_speed:
+            # Slower for what SUMO's driving wants (a lower speed limit, a lane change its
+            # route needs): gently, as normal driving does, not at SUMO's `decel` after it.
+            want = -min(ADAPT_DECEL, (v - self.sumo_speed) / ADAPT_RESPONSE)
+            return want, self.profile.brake_jerk, RELEASE_JERK
         # A moving vehicle ahead slower than itself it keeps behind at the gap it has.
         ahead_slower = self.ahead is not None and STANDING_LEAD <= self.ahead.speed <= v
         if self.resolved and self.need < BRAKE_FLOOR and v < goal and not ahead_slower:
@@ -364,9 +391,9 @@ def hand_back(api: Any, vehicle_id: str, lane_id: str, route: list[str], speed: 
     (`restore_route`); on a junction's internal lane SUMO has kept it. Not yet (False) off
     the road, on an edge off that route or an internal lane that does not lead along it (SUMO
     would drive it to the end of the one edge `moveToXY` mapped it to), nor
-    while SUMO's own model would brake harder than its `decel` at once (its gaps, to the
+    while SUMO's own model would brake harder than `HANDBACK_DECEL` at once (its gaps, to the
     leader and sideways in the sublane model, are not the driver's: it would make up the
-    difference with an emergency brake).
+    difference with a hard brake), its leader's gap as it is now included.
     """
     edge = lane_id.rsplit("_", 1)[0] if lane_id else ""
     if not edge:
@@ -379,13 +406,26 @@ def hand_back(api: Any, vehicle_id: str, lane_id: str, route: list[str], speed: 
             return False
     elif edge not in route:
         return False
-    # What SUMO's own model would drive next (its leaders, sublane neighbours, lane changes).
-    if (
-        api.vehicle.getSpeedWithoutTraCI(vehicle_id)
-        < speed - api.vehicle.getDecel(vehicle_id) * STEP_LENGTH - 1e-6
-    ):
+    # What SUMO's own model would drive next: its speed without TraCI (its leaders, sublane
+    # neighbours, lane changes) is the last step's, from before `moveToXY` put the car where
+    # it is, so the car-following speed to its leader is asked for as things stand now; a
+    # hand-back that passed the first alone was an emergency brake of up to 9.4 m/s^2 in 23
+    # of 307 hand-backs.
+    slowest = speed - HANDBACK_DECEL * STEP_LENGTH - 1e-6
+    if api.vehicle.getSpeedWithoutTraCI(vehicle_id) < slowest:
         return False
+    leader = api.vehicle.getLeader(vehicle_id, LEADER_LOOKAHEAD)
+    if leader and leader[0]:
+        lid, gap = leader
+        follow = api.vehicle.getFollowSpeed(
+            vehicle_id, speed, gap, api.vehicle.getSpeed(lid), api.vehicle.getDecel(lid), lid
+        )
+        if follow < slowest:
+            return False
     if not edge.startswith(":"):
         restore_route(api, vehicle_id, route)
     api.vehicle.setSpeed(vehicle_id, -1)
+    # Under `moveToXY` SUMO's speed is the distance moved along the lane it mapped the car
+    # to (1 % off on the ring's bend): SUMO goes on from the model's (`EndingHazard` too).
+    api.vehicle.setPreviousSpeed(vehicle_id, speed)
     return True

@@ -63,6 +63,10 @@ class DriverProfile:
             vehicle ahead, on top of a standstill gap.
         swerve_room: with `swerve_needs_road`, seconds of its speed the lane it swerves into
             must go on for.
+        reaction_from_stimulus: its reaction time runs from the hazard's first visible action
+            (the leader's brake lights coming on, the intruder starting to move over), as
+            the brake-reaction studies measure it (docs/realism.md), not from the onset, the
+            later moment that action crosses its threshold; False: from the onset.
     """
 
     name: str
@@ -81,6 +85,7 @@ class DriverProfile:
     closed_loop: bool = False
     time_gap: float = 1.0
     swerve_room: float = SWERVE_ROOM
+    reaction_from_stimulus: bool = False
 
     def __post_init__(self) -> None:
         if abs(sum(self.maneuver_mix) - 1.0) > 1e-9 or min(self.maneuver_mix) < 0:
@@ -176,6 +181,7 @@ PROFILES_V3: tuple[DriverProfile, ...] = tuple(
         maneuver_mix=_v3_mix(p.maneuver_mix),
         reaction_median=round(p.reaction_median * V3_REACTION_FACTOR, 3),
         swerve_room=V3_SWERVE_ROOM,
+        reaction_from_stimulus=True,
     )
     for p in PROFILES_V2
 )
@@ -245,8 +251,16 @@ class ReactionPlan:
     steer_side: int
 
 
-def draw_plan(profile: DriverProfile, rng: np.random.Generator, steer_side: int) -> ReactionPlan:
-    """Draw a reaction to a hazard; `steer_side` is where there is room (0: nowhere)."""
+def draw_plan(
+    profile: DriverProfile, rng: np.random.Generator, steer_side: int, stimulus_lead: float = 0.0
+) -> ReactionPlan:
+    """Draw a reaction to a hazard at its onset; `steer_side` is where there is room (0: none).
+
+    `stimulus_lead` (s) is how long before the onset the hazard's action became visible; a
+    profile with `reaction_from_stimulus` counts its reaction time from then, so its plan's
+    times (from the onset) are that much earlier, but no earlier than the onset itself (the
+    driver takes the car over there; before, SUMO's model drives it and sees the hazard too).
+    """
     mix = np.asarray(profile.maneuver_mix)
     if steer_side == 0:  # no room to swerve: the driver can only brake
         mix = np.array([1.0, 0.0, 0.0, 0.0])
@@ -254,6 +268,8 @@ def draw_plan(profile: DriverProfile, rng: np.random.Generator, steer_side: int)
     reaction = float(profile.reaction_median * math.exp(rng.normal(0.0, profile.reaction_log_sd)))
     decel = float(np.clip(rng.normal(profile.brake_decel, profile.brake_sd), 1.5, 10.0))
     second = reaction + profile.switch_delay * float(rng.uniform(0.6, 1.4))
+    if profile.reaction_from_stimulus:
+        reaction, second = max(reaction - stimulus_lead, 0.0), max(second - stimulus_lead, 0.0)
     brake_start, steer_start = {
         "braking_only": (reaction, math.inf),
         "steering_only": (math.inf, reaction),

@@ -91,6 +91,10 @@ class HazardParams:
         cut_in_brake_time: with hazards that end, how long the intruder brakes (s), from
             half-way through its lane change; once in the lane and the brake released, SUMO
             drives it on.
+        ending_cut_in_decel: with hazards that end, the intruder's braking once in the lane
+            (m/s^2), in place of `cut_in_decel`: harder, for it lasts `cut_in_brake_time` s
+            only; with `cut_in_decel`, v3's cut-ins collided in 17 % of events against the
+            paper's 38 % for all its events (docs/realism.md).
         onset_timeout: seconds a triggered hazard may take to reach its onset, else it is
             dropped (e.g. SUMO could not let it move).
         no_hazard_timeout: simulated seconds without any new hazard before a run gives up.
@@ -122,6 +126,7 @@ class HazardParams:
     rear_end_hold: Gauss = Gauss(1.0, 0.5, 0.3, 2.5)
     rear_end_stop_time: Gauss = Gauss(3.0, 1.0, 1.5, 6.0)
     cut_in_brake_time: Gauss = Gauss(3.0, 1.0, 1.0, 5.0)
+    ending_cut_in_decel: Gauss = Gauss(5.0, 1.5, 1.0, 8.0)
     onset_timeout: float = 4.0
     no_hazard_timeout: float = 600.0
     warmup: float = 60.0
@@ -283,7 +288,7 @@ class LaneIntrusion(Hazard):
         lat_speed = p.cut_in_lat_speed.draw(rng)
         # A minimum-jerk profile peaks at 1.875 times its mean lateral speed.
         self.duration = max(abs(self.d0) / lat_speed, 1.0)
-        self.decel = p.cut_in_decel.draw(rng)
+        self.decel = self._decel(p).draw(rng)
         self.threshold = p.lateral_threshold.draw(rng)
         self.t = 0.0
         self.accel = 0.0
@@ -293,6 +298,10 @@ class LaneIntrusion(Hazard):
 
     def _start(self, p: HazardParams, rng: np.random.Generator) -> None:
         """Draw what a subclass adds to the manoeuvre (after the lane change's own draws)."""
+
+    def _decel(self, p: HazardParams) -> Gauss:
+        """The distribution of its braking once in the lane (m/s^2)."""
+        return p.cut_in_decel
 
     def step(self, dt: float) -> tuple[float, float, float] | None:
         """Advance along the target's lane, closing the lateral offset to 0."""
@@ -405,6 +414,9 @@ class BoundedIntrusion(EndingHazard, LaneIntrusion):
     Once the intruder is in the lane's centre and its brake is off, SUMO drives it on
     (`EndingHazard`).
     """
+
+    def _decel(self, p: HazardParams) -> Gauss:
+        return p.ending_cut_in_decel
 
     def _start(self, p: HazardParams, rng: np.random.Generator) -> None:
         self.brake_time = p.cut_in_brake_time.draw(rng)

@@ -15,7 +15,7 @@ from tools.realism_measures import FAST_AHEAD, START_UP, measure, standing_elsew
 
 
 def test_the_measures_of_a_staged_cut_in(tmp_path: Path) -> None:
-    event, tr = staged("cut_in", tmp_path, BRAKER, cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
+    event, tr = staged("cut_in", tmp_path, BRAKER, ending_cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
     (m,) = measure(tmp_path)
     target, hazard = tr["target"], tr["hazard"]
     assert m.event_id == event["event_id"] and m.collision is False
@@ -41,7 +41,7 @@ def test_the_measures_of_a_staged_cut_in(tmp_path: Path) -> None:
 def test_a_target_waiting_behind_a_queue_that_just_set_off_stands_behind_it(
     tmp_path: Path,
 ) -> None:
-    _, tr = staged("cut_in", tmp_path, BRAKER, cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
+    _, tr = staged("cut_in", tmp_path, BRAKER, ending_cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
     (m,) = measure(tmp_path)
     # The intruder kept its speed: the lowest it drove over the last START_UP s is its own.
     recent = tr["hazard"]["speed"][199 - round(START_UP / 0.05) :]

@@ -6,10 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.events import STEER_START_SPEED
 from tools.realism_measures import (
     AHEAD_RANGE,
     BRAKE_ON,
     FAST_AHEAD,
+    STIMULUS_DECEL,
     EventMeasures,
     braking_peaks,
     measure_values,
@@ -138,10 +140,15 @@ def distributions(ms: dict[str, list[EventMeasures]]) -> list[str]:
     onset_braking = {
         p: sum(m.braking_at_onset for m in ms[p] if not m.collision) for p in POPULATIONS
     }
+    lead = {p: float(np.median([m.stimulus_lead for m in ms[p]])) for p in POPULATIONS}
     lines += [
         "",
-        f"Brake reaction time: from the onset to the first deceleration of at least "
-        f"{BRAKE_ON:g} m/s^2 held 0.15 s; targets already braking at the onset (SUMO's own "
+        "Brake reaction time: from the stimulus, as the brake-reaction studies time it (the "
+        "hazard's first visible action, read from its track: a leader's deceleration above "
+        f"{STIMULUS_DECEL:g} m/s^2, an intruder moving towards the target's lane faster than "
+        f"{STEER_START_SPEED:g} m/s, up to the onset; median v2 {lead['v2']:.2f} s, v3 "
+        f"{lead['v3']:.2f} s before the onset), to the target's first deceleration of at "
+        f"least {BRAKE_ON:g} m/s^2 held 0.15 s; targets already braking at the onset (SUMO's own "
         f"car-following, before the driver took over) date none and are left out (v2 "
         f"{onset_braking['v2']}, v3 {onset_braking['v3']}). Lateral acceleration: speed x yaw "
         "rate over 0.25 s (a 5-frame mean: one step in the recorded heading, such as SUMO's "

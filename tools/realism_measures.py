@@ -10,7 +10,7 @@ import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from cosim.events import HOLD_FRAMES, first_sustained
+from cosim.events import HOLD_FRAMES, STEER_START_SPEED, first_sustained
 from cosim.nets import bundled
 from cosim.roads import Path2D, RoadMap, route_edges
 from predictor.contract.window import STEP_LENGTH, WINDOW_BEFORE
@@ -35,6 +35,9 @@ STOP_LINE = 15.0
 light, a right of way): the tracks hold no signal states, so this is how the report tells."""
 AHEAD_RANGE = 100.0
 """The vehicle ahead of the target at +5 s is looked for this far (m) along its path."""
+STIMULUS_DECEL = 0.5
+"""A rear-end leader decelerating harder than this (m/s^2) shows its brake lights: the
+stimulus of a rear-end, some 0.2 s before its deceleration crosses the onset's threshold."""
 
 
 @dataclass
@@ -52,6 +55,12 @@ class EventMeasures:
     peak_decel: float
     brake_duration: float
     brake_reaction: float | None
+    """Seconds from the stimulus (`stimulus_lead` before the onset) to the target's braking,
+    as the brake-reaction studies time it."""
+    stimulus_lead: float
+    """Seconds before the onset at which the hazard's action became visible: the leader's
+    braking above `STIMULUS_DECEL`, or the intruder moving sideways towards the target's lane
+    faster than `cosim.events.STEER_START_SPEED`, without a pause up to the onset."""
     braking_at_onset: bool
     reaction_time: float | None
     peak_lat_accel: float
@@ -115,6 +124,7 @@ def _measure_event(
     lanes = [str(x) if x is not None else "" for x in t["lane_id"]]
     route = route_edges(lanes[WINDOW_BEFORE:])
     path = _path(road, lanes[WINDOW_BEFORE], route)
+    lead = _stimulus_lead(ev, rows, path)
     lateral = 0.0
     if path is not None:
         _, d, _ = path.project_many(np.stack([t["x"][after], t["y"][after]], axis=1))
@@ -131,7 +141,8 @@ def _measure_event(
         speed_drop=float(speed[WINDOW_BEFORE] - speed[LAST]),
         peak_decel=float(max(-accel[after].min(), 0.0)),
         brake_duration=float(braking.sum() * DT),
-        brake_reaction=None if on is None else on * DT,
+        brake_reaction=None if on is None else on * DT + lead,
+        stimulus_lead=lead,
         braking_at_onset=at_onset,
         reaction_time=_float_or_none(ev["reaction_time"]),
         peak_lat_accel=float(np.max(np.abs(lat_accel_smoothed(speed, t["yaw_rate"])[after]))),
@@ -144,6 +155,39 @@ def _measure_event(
         lane_left_5s=_lane_left(road, lanes[LAST], float(t["x"][LAST]), float(t["y"][LAST])),
         on_junction_5s=lanes[LAST].startswith(":"),
     )
+
+
+def _stimulus_lead(
+    ev: dict[str, object], rows: dict[str, np.ndarray], path: Path2D | None
+) -> float:
+    """Seconds before the onset from which the hazard's action runs on up to it (the stimulus).
+
+    Read from the hazard's track over the window's first half, as a naturalistic study dates
+    a stimulus from the video and the kinematics: a rear-end's leader decelerating harder
+    than `STIMULUS_DECEL`, an intruder's lateral speed on the target's path (`path`, its lane
+    at the onset) above `STEER_START_SPEED`.
+    """
+    hazard = rows["role"] == "hazard"
+    frame = rows["frame"][hazard]
+    before = np.flatnonzero(frame <= WINDOW_BEFORE)
+    if before.size < 2:
+        return 0.0
+    order = before[np.argsort(frame[before])]
+    if frame[order[-1]] != WINDOW_BEFORE:
+        return 0.0
+    if ev["conflict_type"] == "rear_end":
+        active = rows["accel"][hazard][order] <= -STIMULUS_DECEL
+    elif path is None:
+        return 0.0
+    else:
+        xy = np.stack([rows["x"][hazard][order], rows["y"][hazard][order]], axis=1)
+        _, d, _ = path.project_many(xy)
+        toward = -np.sign(d) * np.diff(d, prepend=d[0]) / DT  # m/s towards the path
+        active = toward > STEER_START_SPEED
+    n = 0
+    while n < active.size and active[active.size - 1 - n]:
+        n += 1
+    return n * DT
 
 
 def _lane_left(road: RoadMap, lane: str, x: float, y: float) -> float | None:

@@ -23,6 +23,10 @@ stop, before it is removed as stuck: what SUMO's `--time-to-teleport` does to a 
 these runs turn off."""
 JAM_LOOKAHEAD = 50.0
 """A halting vehicle with a leader or a traffic light within this distance (m) is held by it."""
+GREEN_GRACE = 10.0
+"""Seconds a vehicle overdue at a green light gets to move off: one that halts through a
+green light again that much later is not held by it (a car waiting for a lane change it
+cannot make, at the end of a lane before a junction, waited there some 13,000 s)."""
 
 
 class Clearing(Part):
@@ -36,6 +40,7 @@ class Clearing(Part):
         super().__init__(ctx)
         self.wrecks: dict[str, float] = {}  # background vehicle -> when to remove it
         self.halting_since: dict[str, float] = {}  # halting vehicle -> when it last moved
+        self.seen_at_green: set[str] = set()  # overdue vehicles last found halting at a green
 
     def clear_wrecks(self, frame: Frame) -> None:
         """Remove crashed background vehicles before they block a lane.
@@ -70,7 +75,9 @@ class Clearing(Part):
         good; the queue behind them spread round the ring, every target stood in it, and the
         run gave up. A vehicle an event uses or a wreck is left alone; one held by a traffic
         light, a planned stop or a leader ahead (queued, not stuck) gets another
-        `JAM_TIMEOUT`. SUMO is asked nothing until some vehicle has halted that long.
+        `JAM_TIMEOUT`; one found halting at a green light gets `GREEN_GRACE` s, and if it
+        halts at a green light still, nothing holds it. SUMO is asked nothing until some
+        vehicle has halted that long.
         """
         since = self.halting_since
         self.halting_since = {
@@ -78,6 +85,7 @@ class Clearing(Part):
             for i in np.flatnonzero(frame.speed < HALTING_SPEED).tolist()
         }
         halting = self.halting_since
+        self.seen_at_green &= halting.keys()  # one that moved off starts afresh
         overdue = [v for v, t in halting.items() if frame.time - t >= JAM_TIMEOUT]
         if not overdue:
             return
@@ -86,7 +94,12 @@ class Clearing(Part):
         for vid in sorted(overdue):
             if vid in in_use or vid in self.wrecks or vid in self.sim.removed:
                 continue
-            if self._held(vid):
+            held = self._held(vid)
+            if held == "green" and vid not in self.seen_at_green:
+                self.seen_at_green.add(vid)  # it may have waited for this green: a moment more
+                halting[vid] = frame.time - JAM_TIMEOUT + GREEN_GRACE
+            elif held and held != "green":
+                self.seen_at_green.discard(vid)
                 halting[vid] = frame.time  # its wait starts again
             else:
                 stuck.append(vid)
@@ -98,19 +111,25 @@ class Clearing(Part):
             # vehicle, which has halted about as long, is not removed with it.
             self.halting_since = dict.fromkeys(halting, frame.time)
 
-    def _held(self, vid: str) -> bool:
-        """Whether something holds a halting vehicle: a traffic light, a planned stop, a leader."""
+    def _held(self, vid: str) -> str:
+        """What holds a halting vehicle: a planned stop, a leader, a light; "" if nothing.
+
+        `stop`, `leader`, `light` (one that is not green) or `green` (a green light ahead,
+        which may just have turned green).
+
+        A leader comes before a light: a queue at a light is the signal's business, and a car
+        queued behind one that cannot move off at green is held by that one.
+        """
         api = self.api
         if api.vehicle.isStopped(vid):
-            return True
-        # Whatever its state: a light that has just turned green holds a vehicle that has not
-        # yet picked up speed (a truck needs two steps to pass 0.1 m/s); a queue at a light is
-        # the signal's business.
+            return "stop"
+        leader = api.vehicle.getLeader(vid, JAM_LOOKAHEAD)
+        if leader and leader[0]:
+            return "leader"
         tls = api.vehicle.getNextTLS(vid)  # (id, link index, distance, state) of each signal ahead
         if tls and tls[0][2] <= JAM_LOOKAHEAD:
-            return True
-        leader = api.vehicle.getLeader(vid, JAM_LOOKAHEAD)
-        return bool(leader and leader[0])
+            return "green" if str(tls[0][3]) in "Gg" else "light"
+        return ""
 
     def remove_overlaps(self, ev: ActiveEvent) -> None:
         """At the end of an event, footprints still overlapping near it are wrecks too."""

@@ -104,7 +104,9 @@ class EventLife(Part):
                 ev.onset_lane = frame.lane_id[ti]
                 route = list(self.api.vehicle.getRoute(ev.target_id))
                 ev.path = self.road.path_ahead(ev.onset_lane, route)
-                ev.plan = draw_plan(ev.profile, self.rng, self._steer_side(ev, frame, ti))
+                side = self._steer_side(ev, frame, ti)
+                lead = (frame.step - ev.trigger_step) * STEP_LENGTH
+                ev.plan = draw_plan(ev.profile, self.rng, side, stimulus_lead=lead)
                 self.notify("onset", ev, frame)
             elif (frame.step - ev.trigger_step) * STEP_LENGTH > self.p.onset_timeout:
                 self._abort(ev)
@@ -128,6 +130,12 @@ class EventLife(Part):
         driver = ev.driver
         if isinstance(driver, ClosedLoopDriver) and ev.recovered_time is None:
             driver.observe(frame, ti, STEP_LENGTH)
+            # What SUMO would drive, for the resolved driver to adapt to before the hand-back.
+            driver.sumo_speed = (
+                float(self.api.vehicle.getSpeedWithoutTraCI(ev.target_id))
+                if driver.resolved
+                else math.inf
+            )
             ready = driver.ready_to_hand_back and ev.collision_time is None
             args = (ev.target_id, frame.lane_id[ti], ev.target_route, driver.state.speed)
             if ready and hand_back(self.api, *args):

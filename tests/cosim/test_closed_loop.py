@@ -10,6 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cosim import nets
+from cosim.closed_loop import HANDBACK_DECEL
 from cosim.drivers import POPULATIONS, DriverProfile
 from cosim.hazards import Gauss, HazardParams
 from cosim.runner.config import HazardRunConfig
@@ -72,18 +73,25 @@ def lead_stops(decel: float) -> dict[str, object]:
     }
 
 
-def assert_continuous(track: dict[str, np.ndarray]) -> None:
-    """No position step beyond speed * dt + 0.1 m, no speed step beyond 1 m/s."""
+def assert_continuous(track: dict[str, np.ndarray], back: int | None = None) -> None:
+    """No position step beyond speed * dt + 0.1 m, no speed step beyond 1 m/s.
+
+    With `back` (the hand-back's frame): SUMO goes on from the model's speed and brakes no
+    harder than `HANDBACK_DECEL` in the first frames it drives (no emergency brake).
+    """
     step = np.hypot(np.diff(track["x"]), np.diff(track["y"]))
     assert np.all(step <= track["speed"][1:] * DT + 0.1), step.max()
     assert np.all(np.abs(np.diff(track["speed"])) <= 1.0)
+    if back is not None:
+        first = np.diff(track["speed"][back - 1 : back + 5]) / DT
+        assert first.min() >= -HANDBACK_DECEL - 1e-6, first
 
 
 def test_a_cut_in_that_keeps_its_speed_is_braked_for_released_and_followed(
     tmp_path: Path,
 ) -> None:
     # The intruder changes lanes at the target's speed and does not brake.
-    event, tr = staged("cut_in", tmp_path, BRAKER, cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
+    event, tr = staged("cut_in", tmp_path, BRAKER, ending_cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
     target, hazard = tr["target"], tr["hazard"]
     assert event["collision"] is False and event["maneuver"] == "braking_only"
     accel = target["accel"][ONSET:]
@@ -99,7 +107,7 @@ def test_a_cut_in_that_keeps_its_speed_is_braked_for_released_and_followed(
     # It follows the intruder: in its lane, behind it, at least a car length apart.
     assert target["lane_id"][-1] == hazard["lane_id"][-1]
     assert hazard["x"][-1] - target["x"][-1] > 4.5 + 2.0
-    assert_continuous(target)
+    assert_continuous(target, back)
 
 
 def test_a_swerve_ends_in_the_middle_of_the_next_lane_and_is_handed_back(
@@ -107,7 +115,7 @@ def test_a_swerve_ends_in_the_middle_of_the_next_lane_and_is_handed_back(
 ) -> None:
     # The intruder keeps its speed: SUMO, which does not overtake on the right, has no reason
     # to brake after the hand-back.
-    event, tr = staged("cut_in", tmp_path, SWERVER, cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
+    event, tr = staged("cut_in", tmp_path, SWERVER, ending_cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0))
     target = tr["target"]
     assert event["collision"] is False and event["maneuver"] == "steering_only"
     recovered = event["recovered_time"]
@@ -119,7 +127,7 @@ def test_a_swerve_ends_in_the_middle_of_the_next_lane_and_is_handed_back(
     assert set(target["lane_id"][back:]) == {"main_up_0"}
     assert abs(target["y"][back] - -8.75) < 0.3
     assert np.abs(target["y"][back:] - -8.75).max() < 0.3
-    assert_continuous(target)
+    assert_continuous(target, back)
 
 
 def test_a_slow_driver_dodges_an_intruder_within_its_lane(tmp_path: Path) -> None:
@@ -127,7 +135,7 @@ def test_a_slow_driver_dodges_an_intruder_within_its_lane(tmp_path: Path) -> Non
     # over within its own lane, away from the intruder coming from the left, and is handed
     # back there.
     event, tr = staged(
-        "cut_in", tmp_path, SWERVER, speed=6.0, cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0)
+        "cut_in", tmp_path, SWERVER, speed=6.0, ending_cut_in_decel=Gauss(0.0, 0.0, 0.0, 0.0)
     )
     target = tr["target"]
     assert event["collision"] is False and event["maneuver"] == "steering_only"

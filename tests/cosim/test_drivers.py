@@ -21,6 +21,7 @@ from cosim.drivers import (
     DriverProfile,
     EvasiveDriver,
     ReactionPlan,
+    draw_plan,
     population,
 )
 from cosim.hazards import HazardParams
@@ -185,3 +186,23 @@ def test_an_acceleration_lane_that_ends_is_no_room_to_swerve_into() -> None:
     assert road.on_road(np.array([path.point_at(s) for s in ahead])).all()
     assert all(p.swerve_needs_road for p in POPULATIONS["v2"])
     assert not any(p.swerve_needs_road for p in POPULATIONS["v1"])
+
+
+def test_a_reaction_from_the_stimulus_is_that_much_earlier_after_the_onset() -> None:
+    """v3 times its reactions from the hazard's first visible action, no earlier than the onset."""
+    base = DriverProfile("p", 1.2, 0.0, 6.0, 0.0, 30.0, 5.0, 0.7, 0.5, (0.0, 0.0, 1.0, 0.0))
+    stimulus = replace(base, reaction_from_stimulus=True)
+    assert all(p.reaction_from_stimulus for p in POPULATIONS["v3"])
+    assert not any(p.reaction_from_stimulus for v in ("v1", "v2") for p in POPULATIONS[v])
+
+    def plan(profile: DriverProfile, lead: float) -> ReactionPlan:
+        return draw_plan(profile, np.random.default_rng(7), 1, stimulus_lead=lead)
+
+    onset = plan(base, 0.6)  # a profile timed from the onset ignores the lead
+    assert (onset.reaction_time, onset.brake_start) == (1.2, 1.2)
+    early = plan(stimulus, 0.6)
+    assert early.reaction_time == pytest.approx(0.6) and early.brake_start == early.reaction_time
+    assert early.steer_start == pytest.approx(onset.steer_start - 0.6)
+    assert early.maneuver == onset.maneuver and early.brake_decel == onset.brake_decel
+    late = plan(stimulus, 1.5)  # a stimulus longer ago than the reaction: it acts at the onset
+    assert late.reaction_time == 0.0 and late.steer_start == pytest.approx(onset.steer_start - 1.5)
