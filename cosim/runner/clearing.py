@@ -24,9 +24,10 @@ these runs turn off."""
 JAM_LOOKAHEAD = 50.0
 """A halting vehicle with a leader or a traffic light within this distance (m) is held by it."""
 GREEN_GRACE = 10.0
-"""Seconds a vehicle overdue at a green light gets to move off: one that halts through a
-green light again that much later is not held by it (a car waiting for a lane change it
-cannot make, at the end of a lane before a junction, waited there some 13,000 s)."""
+"""Seconds after which a vehicle overdue at a light is looked at again, and that one found
+at a green light gets to move off: one that halts through a green light again that much later
+is not held by it (a car waiting for a lane change it could not make, at the end of a lane
+before a junction, waited there some 13,000 s: each look, a minute apart, found a red light)."""
 
 
 class Clearing(Part):
@@ -75,9 +76,9 @@ class Clearing(Part):
         good; the queue behind them spread round the ring, every target stood in it, and the
         run gave up. A vehicle an event uses or a wreck is left alone; one held by a traffic
         light, a planned stop or a leader ahead (queued, not stuck) gets another
-        `JAM_TIMEOUT`; one found halting at a green light gets `GREEN_GRACE` s, and if it
-        halts at a green light still, nothing holds it. SUMO is asked nothing until some
-        vehicle has halted that long.
+        `JAM_TIMEOUT`, one at a light is looked at again after `GREEN_GRACE` s, and one that
+        halts through a green light for that long is not held by it. SUMO is asked nothing
+        until some vehicle has halted that long.
         """
         since = self.halting_since
         self.halting_since = {
@@ -95,11 +96,16 @@ class Clearing(Part):
             if vid in in_use or vid in self.wrecks or vid in self.sim.removed:
                 continue
             held = self._held(vid)
-            if held == "green" and vid not in self.seen_at_green:
-                self.seen_at_green.add(vid)  # it may have waited for this green: a moment more
+            if held == "light" or (held == "green" and vid not in self.seen_at_green):
+                # Looked at again soon: a light's cycle (120 s on urban_intersection) would
+                # otherwise keep every look at a red phase. At green it may have waited for
+                # this green: it gets `GREEN_GRACE` s to move off.
+                if held == "green":
+                    self.seen_at_green.add(vid)
+                else:
+                    self.seen_at_green.discard(vid)
                 halting[vid] = frame.time - JAM_TIMEOUT + GREEN_GRACE
             elif held and held != "green":
-                self.seen_at_green.discard(vid)
                 halting[vid] = frame.time  # its wait starts again
             else:
                 stuck.append(vid)

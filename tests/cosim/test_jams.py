@@ -17,7 +17,7 @@ import libsumo
 
 from cosim import nets
 from cosim.hazards import HazardParams
-from cosim.runner.clearing import JAM_TIMEOUT
+from cosim.runner.clearing import GREEN_GRACE, JAM_TIMEOUT
 from cosim.runner.config import HazardRunConfig
 from cosim.runner.hazard_run import HazardRun
 from cosim.runner.loop import simulate
@@ -136,3 +136,22 @@ def test_vehicles_waiting_at_a_long_red_light_are_left_alone(tmp_path: Path) -> 
     assert stager.halted["second"] >= JAM_TIMEOUT  # queued behind it
     assert summary.jam_removed == 0 and not stager.removed
     assert stager.arrived == {"first", "second"}
+
+
+def test_a_vehicle_that_halts_through_green_lights_is_removed(tmp_path: Path) -> None:
+    # The shard-23 stall: a car at the head of its lane before a light that never moves off
+    # (SUMO's: one waiting for a lane change it cannot make; here held by `setSpeed(0)`, 8.6 m
+    # before the stop line). The
+    # looks a minute apart all fell in west_in's red phase of its 120 s cycle (green 90-115 s).
+    vehicles = """
+    <route id="west_east" edges="west_in east_out"/>
+    <vehicle id="stuck" type="staged" route="west_east" depart="0" departLane="0"
+        departPos="225" departSpeed="0"/>
+"""
+    net = with_vehicles("urban_intersection", tmp_path / "green.rou.xml", vehicles, VTYPE)
+    stager = Stager({"stuck": float("inf")})
+    summary = _run(net, tmp_path, stager, max_time=400.0)
+
+    # Removed within the first green after it was overdue, plus the grace: 90 + 2 x 10 s.
+    assert stager.removed == {"stuck"} and summary.jam_removed == 1
+    assert 90.0 < stager.seen["stuck"][1] <= 90.0 + 2 * GREEN_GRACE + 0.1, stager.seen["stuck"]
