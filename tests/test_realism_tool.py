@@ -9,6 +9,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from cosim.events import STEER_START_SPEED
 from cosim.hazards import Gauss
 from tests.cosim.test_closed_loop import BRAKER, staged
 from tools.realism_measures import FAST_AHEAD, START_UP, measure, standing_elsewhere, targets
@@ -29,9 +30,18 @@ def test_the_measures_of_a_staged_cut_in(tmp_path: Path) -> None:
     assert m.ahead_gap_5s == pytest.approx(gap, abs=1e-6)
     assert m.ahead_speed_5s == pytest.approx(hazard["speed"][199], rel=1e-6)
     assert m.recovered_time == event["recovered_time"] and m.min_ttc == event["min_ttc"]
-    # Braking starts after the onset: dated where the deceleration first holds 1 m/s^2.
+    # The stimulus: the intruder moving over towards the target's lane (y = -5.25 on the
+    # staged highway_merge), from where it first did so faster than 0.2 m/s up to the onset.
+    toward = -np.diff(hazard["y"][:101]) / 0.05  # the intruder comes from the left (higher y)
+    moving = toward > STEER_START_SPEED
+    lead = 0
+    while moving[-1 - lead]:
+        lead += 1
+    assert lead > 0 and m.stimulus_lead == pytest.approx(lead * 0.05)
+    # Braking starts after the onset: dated where the deceleration first holds 1 m/s^2,
+    # timed from the stimulus.
     first = int(np.flatnonzero(target["accel"][100:] <= -1.0)[0])
-    assert m.brake_reaction == pytest.approx(first * 0.05)
+    assert m.brake_reaction == pytest.approx(first * 0.05 + m.stimulus_lead)
     t = targets([m])
     assert (t.non_collision, t.handed_back) == (1, 1)
     assert t.fast_ahead == int(hazard["speed"][199] >= FAST_AHEAD) == t.fast_ahead_kept_half

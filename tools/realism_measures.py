@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
@@ -90,7 +91,10 @@ def measure_run(folder: Path, roads: dict[str, RoadMap]) -> list[EventMeasures]:
     cols += ["yaw_rate", "length", "width", "lane_id"]
     tracks = pq.read_table(folder / "tracks.parquet", columns=cols)
     recent = LAST - round(START_UP / DT)
-    keep = pc.or_(pc.equal(tracks["role"], "target"), pc.greater_equal(tracks["frame"], recent))
+    # The target's and the hazard's whole tracks (the hazard's for the stimulus), the others'
+    # last `START_UP` s (the vehicle ahead at +5 s).
+    own = pc.is_in(tracks["role"], pa.array(["target", "hazard"]))
+    keep = pc.or_(own, pc.greater_equal(tracks["frame"], recent))
     tracks = tracks.filter(keep).sort_by([("event_id", "ascending"), ("frame", "ascending")])
     data = {c: tracks[c].to_numpy(zero_copy_only=False) for c in cols}
     starts = np.searchsorted(data["event_id"], [e["event_id"] for e in events], side="left")
