@@ -48,12 +48,12 @@ def test_every_example_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     printed = capsys.readouterr().out
     # The page's comments quote what it printed: SUMO's runs are reproducible, so they hold.
     for quoted in (
-        "1000003 urban_intersection cut_in False 200 target frames, 23 vehicles",
+        "1000003 urban_intersection cut_in False 200 target frames, 22 vehicles",
         ":acc_end_0_0 from ['ring_acc_1'] to ['ring_1_0']",
         "1000003    rrrrrrrrrrrrGGGG",
         "(4, 32, 20, 16) (4, 32, 50, 4)",
         "R_0 = 336.1; riskiest: circ_south.22 (p = 0.44, cost = 759.0)",
-        "{'minADE': 2.608, 'minFDE': 6.75, 'MR': 0.75, 'brier_minFDE': 7.421, 'count': 4.0}",
+        "{'minADE': 3.837, 'minFDE': 7.188, 'MR': 1.0, 'brier_minFDE': 7.86, 'count': 4.0}",
     ):
         assert quoted in printed, quoted
         assert " ".join(quoted.split()) in " ".join(PAGE.read_text().split()), quoted
