@@ -243,7 +243,7 @@ def test_sigterm_stops_a_hazard_run_as_ctrl_c_does(tmp_path: Path, command: str)
 def test_train_command_writes_checkpoints(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     proc = run_cli(
-        "run", "--net", "urban_intersection", "--hazards", "6", "--seed", "5",
+        "run", "--net", "urban_intersection", "--hazards", "6", "--seed", "1",
         "--predictor", "none", "--out", str(run_dir),
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
