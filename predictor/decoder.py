@@ -26,6 +26,7 @@ from predictor.features import RISK_CHANNELS, TRAJECTORY_LAYOUT
 from predictor.layers import (
     Attention,
     FeedForward,
+    KeyMask,
     TrajectoryOutput,
     mlp,
     sine_embedding,
@@ -33,6 +34,8 @@ from predictor.layers import (
 )
 
 _MEAN = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y")
+HEADS = ("all", "endpoints", "none")
+"""What `DecoderLayer.forward` predicts: every head, each query's endpoint only, nothing."""
 RISK_EMBEDDING_UNIT = 100.0
 """Risk intentions are embedded in units of 100 (raw scale), so that the sinusoids resolve
 the 150..350 gaps between the paper's levels."""
@@ -72,11 +75,11 @@ class _CrossBlock(nn.Module):
         embed: torch.Tensor,
         kv: torch.Tensor,
         kv_pe: torch.Tensor,
-        kv_valid: torch.Tensor,
+        kv_mask: KeyMask,
     ) -> torch.Tensor:
         q = torch.cat([content, embed], dim=-1)
         k = torch.cat([kv, kv_pe], dim=-1)
-        out: torch.Tensor = self.ff(self.norm(content + self.drop(self.attn(q, k, kv, kv_valid))))
+        out: torch.Tensor = self.ff(self.norm(content + self.drop(self.attn(q, k, kv, kv_mask))))
         return out
 
 
@@ -91,8 +94,8 @@ class _SelfBlock(nn.Module):
 
     def forward(self, content: torch.Tensor, embed: torch.Tensor) -> torch.Tensor:
         qk = content + embed
-        valid = torch.ones(content.shape[:2], dtype=torch.bool, device=content.device)
-        out: torch.Tensor = self.norm(content + self.drop(self.attn(qk, qk, content, valid)))
+        # Every query is valid: no mask to build or apply.
+        out: torch.Tensor = self.norm(content + self.drop(self.attn(qk, qk, content, None)))
         return out
 
 
@@ -103,13 +106,13 @@ class _Context:
     target: torch.Tensor
     agents: torch.Tensor
     agents_pe: torch.Tensor
-    agents_valid: torch.Tensor
+    agents_mask: KeyMask
     map: torch.Tensor
     map_pe: torch.Tensor
-    map_valid: torch.Tensor
+    map_mask: KeyMask
     risk: torch.Tensor
     risk_pe: torch.Tensor
-    risk_valid: torch.Tensor
+    risk_mask: KeyMask
 
 
 class DecoderLayer(nn.Module):
@@ -143,9 +146,9 @@ class DecoderLayer(nn.Module):
         t_r: torch.Tensor | None,
         ctx: _Context,
         anchor: torch.Tensor,
-        heads: bool = True,
+        heads: str = "all",
         centre: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, LayerPrediction | None]:
+    ) -> tuple[torch.Tensor, LayerPrediction | torch.Tensor | None]:
         """One layer.
 
         Args:
@@ -155,18 +158,22 @@ class DecoderLayer(nn.Module):
             t_r: risk intention embeddings T^r `(B, N_risk, D)` (None without ERQ).
             ctx: the scene context.
             anchor: `(N_end, Tf, 7)` prior paths the trajectory head's output is added to.
-            heads: run the prediction heads (else the predictions are None).
+            heads: `HEADS`: `all` the prediction heads, `endpoints` only each query's
+                predicted endpoint (what the next layer's query centre needs), `none`.
             centre: `(B, N_end, D)` the embedding of each endpoint query's current centre,
                 the cross-attention's query position (MTR's dynamic query centre); None:
                 `t_t`, the intention points'.
 
         Returns:
-            The combined feature Q_i `(B, N_end, N_risk, D)` and this layer's predictions.
+            The combined feature Q_i `(B, N_end, N_risk, D)` and this layer's predictions
+            (`all`), the mean endpoint `(B, Q, 2)` of every query (`endpoints`) or None.
         """
+        if heads not in HEADS:
+            raise ValueError(f"heads must be one of {HEADS}, got {heads!r}")
         s_t = self.traj_self(q_t, t_t)
         where = t_t if centre is None else centre
-        c_a = self.agent_cross(s_t, where, ctx.agents, ctx.agents_pe, ctx.agents_valid)
-        c_m = self.map_cross(s_t, where, ctx.map, ctx.map_pe, ctx.map_valid)
+        c_a = self.agent_cross(s_t, where, ctx.agents, ctx.agents_pe, ctx.agents_mask)
+        c_m = self.map_cross(s_t, where, ctx.map, ctx.map_pe, ctx.map_mask)
         target = ctx.target[:, None].expand_as(c_a)
         # Each branch's output carries its intention embedding, so that the cells of the
         # matrix (and the heads) tell the intentions apart from the first layer on, where
@@ -175,19 +182,21 @@ class DecoderLayer(nn.Module):
         if self.erq:
             assert q_r is not None and t_r is not None
             s_r = self.risk_self(q_r, t_r)
-            c_r = self.risk_cross(s_r, t_r, ctx.risk, ctx.risk_pe, ctx.risk_valid) + t_r
+            c_r = self.risk_cross(s_r, t_r, ctx.risk, ctx.risk_pe, ctx.risk_mask) + t_r
             n_end, n_risk = c_t.shape[1], c_r.shape[1]
             ext_t = c_t[:, :, None].expand(-1, -1, n_risk, -1)
             ext_r = c_r[:, None].expand(-1, n_end, -1, -1)
             combined = self.combine(torch.cat([ext_t, ext_r], dim=-1))
         else:
             combined = c_t[:, :, None]
-        if not heads:
+        if heads == "none":
             return combined, None
         b, n_end, n_risk, _ = combined.shape
+        if heads == "endpoints":
+            ends = self.traj_output.endpoints(self.traj_head, combined, anchor[:, None, -1, _MEAN])
+            return combined, ends.view(b, n_end * n_risk, 2)
         flat = combined.reshape(b, n_end * n_risk, -1)
-        raw = self.traj_head(flat).view(b, n_end, n_risk, self.tf, -1)
-        trajectories = self.traj_output(raw, anchor[None, :, None])
+        trajectories = self.traj_output(self.traj_head, combined, anchor[:, None])
         trajectories = trajectories.view(b, n_end * n_risk, self.tf, -1)
         logits = self.score_head(flat)[..., 0]
         risk = None
@@ -235,6 +244,7 @@ class IntentionDecoder(nn.Module):
         d = self.config.d_decoder
         agents = self.in_agents(enc.agents) * enc.agents_valid[..., None]
         agents_pe = sine_embedding(enc.agents_pos, d)
+        agents_mask = KeyMask.of(enc.agents_valid, enc.agents.dtype)
         if enc.risk is not None and self.in_risk is not None:
             risk = self.in_risk(enc.risk) * enc.agents_valid[..., None]
         else:
@@ -243,13 +253,13 @@ class IntentionDecoder(nn.Module):
             target=agents[:, 0],
             agents=agents,
             agents_pe=agents_pe,
-            agents_valid=enc.agents_valid,
+            agents_mask=agents_mask,
             map=self.in_map(enc.map) * enc.map_valid[..., None],
             map_pe=sine_embedding(enc.map_pos, d),
-            map_valid=enc.map_valid,
+            map_mask=KeyMask.of(enc.map_valid, enc.map.dtype),
             risk=risk,
             risk_pe=agents_pe,
-            risk_valid=enc.agents_valid,
+            risk_mask=agents_mask,
         )
 
     def anchor(self) -> torch.Tensor:
@@ -289,14 +299,18 @@ class IntentionDecoder(nn.Module):
         update = self.config.query_centre_update
         centre: torch.Tensor | None = None
         for i, layer in enumerate(self.layers):
-            heads = every_layer or i == last or update
+            heads = "all" if every_layer or i == last else "endpoints" if update else "none"
             combined, prediction = layer(q_t, q_r, t_t, t_r, ctx, anchor, heads, centre)
-            if prediction is not None and (every_layer or i == last):
+            if isinstance(prediction, LayerPrediction):
                 out.append(prediction)
             if update and prediction is not None and i < last:
                 # The next layer looks round where this one predicts each endpoint query to
                 # end: the mean endpoint of its N_risk cells (q = i * N_risk + j).
-                ends = prediction.trajectories[:, :, -1][..., _MEAN]
+                ends = (
+                    prediction.trajectories[:, :, -1][..., _MEAN]
+                    if isinstance(prediction, LayerPrediction)
+                    else prediction
+                )
                 ends = ends.view(b, -1, self.config.n_risk, 2).mean(dim=2)
                 centre = self.endpoint_embed(sine_embedding(ends, d))
             q_t = combined.mean(dim=2)

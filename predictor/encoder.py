@@ -18,6 +18,7 @@ from predictor.config import ModelConfig
 from predictor.features import AGENT_LAYOUT, MAP_LAYOUT, RISK_LAYOUT, TRAJECTORY_LAYOUT
 from predictor.layers import (
     EncoderLayer,
+    KeyMask,
     PolylineEncoder,
     TrajectoryOutput,
     mlp,
@@ -179,16 +180,16 @@ class SceneEncoder(nn.Module):
         x = torch.cat(tokens, dim=1)
         pe = sine_embedding(torch.cat(positions, dim=1), self.config.d_encoder)
         mask = torch.cat(valid, dim=1)
+        key_mask = KeyMask.of(mask, x.dtype)
         for layer in self.layers:
-            x = layer(x, pe, mask)
+            x = layer(x, pe, key_mask)
         x = x * mask[..., None]
         n, m = f_a.shape[1], f_m.shape[1]
         e_a, e_m = x[:, :n], x[:, n : n + m]
         e_r = x[:, n + m :] if self.risk_encoder is not None else None
 
-        b, tf = e_a.shape[0], self.config.task.future_steps
-        raw = self.dense_head(e_a).view(b, n, tf, len(TRAJECTORY_LAYOUT))
-        dense = self.dense_output(raw, self.constant_velocity_anchor(agents, a_valid_steps))
+        anchor = self.constant_velocity_anchor(agents, a_valid_steps)
+        dense = self.dense_output(self.dense_head, e_a, anchor)
         # Dense future fusion (MTR): the predicted future positions and velocities of every
         # agent, encoded, refine its token for the decoder.
         future_states = dense[..., _FUSED].flatten(2)

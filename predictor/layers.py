@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -75,13 +76,20 @@ class Attention(nn.Module):
             raise ValueError(f"Attention: d_model {d_model} not divisible by {n_heads} heads")
         self.n_heads = n_heads
         self.dropout = dropout
+        # scaled_dot_product_attention's own default, given as a number: an exported graph
+        # would compute it from the tensors' shapes in every call.
+        self.scale = 1.0 / math.sqrt(d_model // n_heads)
         self.q_proj = nn.Linear(d_query, d_model)
         self.k_proj = nn.Linear(d_key, d_model)
         self.v_proj = nn.Linear(d_value, d_model)
         self.out_proj = nn.Linear(d_model, d_model)
 
     def forward(
-        self, query: torch.Tensor, key: torch.Tensor, value: torch.Tensor, key_valid: torch.Tensor
+        self,
+        query: torch.Tensor,
+        key: torch.Tensor,
+        value: torch.Tensor,
+        mask: KeyMask | None,
     ) -> torch.Tensor:
         """Attend.
 
@@ -89,7 +97,8 @@ class Attention(nn.Module):
             query: `(B, L, d_query)`.
             key: `(B, S, d_key)`.
             value: `(B, S, d_value)`.
-            key_valid: `(B, S)` bool, False for padding keys. A row with no valid key gives 0.
+            mask: the padding keys (`KeyMask.of` the `(B, S)` valid flags); a row with no
+                valid key gives 0. None: every key is valid.
 
         Returns:
             `(B, L, d_model)`.
@@ -104,15 +113,47 @@ class Attention(nn.Module):
         q = heads(self.q_proj(query), n_q)
         k = heads(self.k_proj(key), n_k)
         v = heads(self.v_proj(value), n_k)
-        any_valid = key_valid.any(dim=-1)
-        # A fully padded row would give NaN; let it attend to everything and zero it after.
-        mask = (key_valid | ~any_valid[:, None])[:, None, None, :]
         out = functional.scaled_dot_product_attention(
-            q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
+            q,
+            k,
+            v,
+            attn_mask=None if mask is None else mask.bias,
+            dropout_p=self.dropout if self.training else 0.0,
+            scale=self.scale,
         )
-        out = out.transpose(1, 2).reshape(b, n_q, -1)
-        projected: torch.Tensor = self.out_proj(out)
-        return projected * any_valid[:, None, None].to(out.dtype)
+        projected: torch.Tensor = self.out_proj(out.transpose(1, 2).reshape(b, n_q, -1))
+        return projected if mask is None else projected * mask.keep
+
+
+MASKED_SCORE = -1e9
+"""The attention score added for a padding key: its weight is exactly 0 next to any valid key
+(exp underflows), and a row of padding alone stays finite (every key alike, no NaN)."""
+
+
+@dataclass(frozen=True)
+class KeyMask:
+    """The padding keys of a key set as `Attention` applies them (B rows of S keys).
+
+    Made once per key set and shared by every layer and head attending to it: as a boolean
+    mask each attention turned it into scores and guarded the rows of padding alone against
+    NaN (in ONNX Runtime two passes over the whole score tensor each time).
+
+    Attributes:
+        bias: `(B, 1, 1, S)` added to the scores: 0 for a valid key, `MASKED_SCORE` for
+            padding.
+        keep: `(B, 1, 1)` 1 where the row has a valid key, 0 where it has none (its output
+            is zeroed).
+    """
+
+    bias: torch.Tensor
+    keep: torch.Tensor
+
+    @staticmethod
+    def of(valid: torch.Tensor, dtype: torch.dtype = torch.float32) -> KeyMask:
+        """The mask of `(B, S)` bool valid flags, in `dtype`."""
+        zero = torch.zeros((), dtype=dtype, device=valid.device)
+        bias = torch.where(valid, zero, torch.full_like(zero, MASKED_SCORE))
+        return KeyMask(bias[:, None, None, :], valid.any(dim=-1).to(dtype)[:, None, None])
 
 
 class FeedForward(nn.Module):
@@ -219,10 +260,10 @@ class EncoderLayer(nn.Module):
         self.norm = nn.LayerNorm(d_model)
         self.ff = FeedForward(d_model, ff_factor, dropout)
 
-    def forward(self, x: torch.Tensor, pos: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        """`x`, `pos` `(B, S, D)`, `valid` `(B, S)` -> `(B, S, D)`."""
+    def forward(self, x: torch.Tensor, pos: torch.Tensor, mask: KeyMask) -> torch.Tensor:
+        """`x`, `pos` `(B, S, D)`, `mask` the padding tokens -> `(B, S, D)`."""
         qk = x + pos
-        x = self.norm(x + self.drop(self.attn(qk, qk, x, valid)))
+        x = self.norm(x + self.drop(self.attn(qk, qk, x, mask)))
         out: torch.Tensor = self.ff(x)
         return out
 
@@ -243,11 +284,18 @@ def trajectory_anchor(position: torch.Tensor, velocity: torch.Tensor) -> torch.T
     return torch.stack([fields.get(f, zero) for f in TRAJECTORY_LAYOUT.fields], dim=-1)
 
 
+_MEAN_FIELDS = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y")
+
+
 class TrajectoryOutput(nn.Module):
-    """Raw head outputs `(..., Tf, 7)` to trajectories: anchor + raw x scale + prior.
+    """A trajectory head's output `(..., Tf * 7)` to trajectories: anchor + raw x scale + prior.
 
     The scale is `TRAJECTORY_OUTPUT_SCALE`; the prior adds `TRAJECTORY_PRIOR_LOG_STD` to the
-    log-std fields. The anchor comes from `trajectory_anchor`.
+    log-std fields. The anchor comes from `trajectory_anchor`. The scale and the prior are
+    folded into the head's last linear layer (its rows scaled, its bias scaled and shifted):
+    the same function to rounding, without two broadcasts over a trailing axis of 7 fields
+    per point (in ONNX Runtime each cost as much as the 350-wide layer itself). Only the
+    rows asked for are computed (the endpoints alone, where that is all that is needed).
     """
 
     scale: torch.Tensor
@@ -263,6 +311,35 @@ class TrajectoryOutput(nn.Module):
         self.register_buffer("scale", torch.tensor(scale), persistent=False)
         self.register_buffer("prior", torch.tensor(prior), persistent=False)
 
-    def forward(self, raw: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
-        """`raw` and `anchor` broadcast to `(..., Tf, 7)`."""
-        return anchor + raw * self.scale + self.prior
+    def forward(self, head: nn.Sequential, x: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
+        """Trajectories `(..., Tf, 7)` of `head` (an `mlp` ending in a Linear to Tf * 7).
+
+        Args:
+            head: the trajectory head.
+            x: `(..., D)` its input features.
+            anchor: broadcasts to `(..., Tf, 7)`.
+        """
+        hidden, weight, bias = self._folded(head, x)
+        raw = functional.linear(hidden, weight, bias)
+        return raw.view(*raw.shape[:-1], -1, len(TRAJECTORY_LAYOUT)) + anchor
+
+    def endpoints(self, head: nn.Sequential, x: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
+        """The mean (x, y) at the last step `(..., 2)`: `forward(...)[..., -1, mu_x/mu_y]`.
+
+        Only those two rows of the last layer are computed. `anchor` broadcasts to
+        `(..., 2)`: the anchor's mean at the last step.
+        """
+        hidden, weight, bias = self._folded(head, x)
+        rows = [weight.shape[0] - len(TRAJECTORY_LAYOUT) + i for i in _MEAN_FIELDS]
+        return functional.linear(hidden, weight[rows], bias[rows]) + anchor
+
+    def _folded(
+        self, head: nn.Sequential, x: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`head`'s hidden features of `x` and its last layer with the scale and prior in it."""
+        last = head[-1]
+        assert isinstance(last, nn.Linear)
+        steps = last.out_features // len(TRAJECTORY_LAYOUT)
+        scale, prior = self.scale.repeat(steps), self.prior.repeat(steps)
+        hidden = head[:-1](x)
+        return hidden, last.weight * scale[:, None], last.bias * scale + prior

@@ -54,8 +54,10 @@ from predictor.prediction import Prediction, Predictor
 from predictor.samples import Batch
 
 FORMAT = "predictor-onnx"
-VERSION = 1
-"""The description's format; a new version (a change of the export) exports anew."""
+VERSION = 2
+"""The description's format; a new version (a change of the export) exports anew. 2: the
+graph of issue 19's cheaper model code (the same outputs, fewer and smaller operations): a
+graph of version 1 still passes the probe, so only the version keeps it from being used."""
 OUTPUT_NAMES = ("trajectories", "logits", "query_risk")
 """`final_layer`'s outputs, in order (`query_risk`, the risk of every query, only with APR; not
 `risk`, an input's name)."""
@@ -154,9 +156,10 @@ def export_onnx(model: RiskAwarePredictor, path: Path) -> None:
                 input_names=list(SCENE_FIELDS),
                 output_names=list(OUTPUT_NAMES[:n_out]),
                 dynamo=True,
-                # ONNX Runtime optimises the graph itself when loading it; the exporter's own
-                # pass took minutes on a loaded machine for no faster graph.
-                optimize=False,
+                # onnxscript's optimiser folds the shape arithmetic of the dynamic axes, which
+                # ONNX Runtime's own passes leave (2,379 nodes to 960; 7.8 against 8.8 ms
+                # for 4 targets), in about 6 s of CPU.
+                optimize=True,
                 verbose=False,
             )
     finally:
@@ -195,6 +198,12 @@ class OnnxPredictor:
             )
 
 
+DISABLED_OPTIMIZERS = ("SkipLayerNormFusion",)
+"""ONNX Runtime graph rewrites not applied: its fused residual-add and LayerNorm kernel took
+three times as long as the two operations it replaces (110 against 34 us at 4 x 68 tokens of
+64), 0.5 ms of a 4-target call (docs/benchmarks.md)."""
+
+
 def _session(path: Path) -> Any:
     import onnxruntime
 
@@ -202,7 +211,14 @@ def _session(path: Path) -> Any:
     # A batch of a few targets: more threads only spin against SUMO and each other.
     options.intra_op_num_threads = options.inter_op_num_threads = 1
     options.log_severity_level = 3
-    return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    # Extended, not all: the remaining level only adds layout rewrites for convolutions.
+    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_EXTENDED
+    return onnxruntime.InferenceSession(
+        str(path),
+        options,
+        providers=["CPUExecutionProvider"],
+        disabled_optimizers=list(DISABLED_OPTIMIZERS),
+    )
 
 
 def _mismatch(path: Path, meta_path: Path, digest: str) -> str | None:
