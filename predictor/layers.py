@@ -234,10 +234,52 @@ def _max_pool(x: torch.Tensor, where: torch.Tensor, n_groups: int, size: int) ->
     `n_groups * size`; the other points count as 0, so a group without a row gives 0. The
     rows are copied into the zeros of every point and reduced group by group: the same
     maxima as a scatter-max, at a fraction of its cost (an element-wise scatter, in PyTorch
-    and still more in ONNX Runtime).
+    and still more in ONNX Runtime). With gradients, `_MaxPool` gives them.
     """
+    if torch.is_grad_enabled() and x.requires_grad:
+        pooled: torch.Tensor = _MaxPool.apply(x, where, n_groups, size)  # type: ignore[no-untyped-call]
+        return pooled
+    return _dense_max(x, where, n_groups, size)
+
+
+def _dense_max(x: torch.Tensor, where: torch.Tensor, n_groups: int, size: int) -> torch.Tensor:
+    """`_max_pool`'s maxima (no gradient of its own)."""
     dense = x.new_zeros((n_groups * size, x.shape[1])).index_copy(0, where, x)
     return dense.view(n_groups, size, x.shape[1]).amax(dim=1)
+
+
+class _MaxPool(torch.autograd.Function):
+    """`_max_pool` with the gradient of `amax` computed on the `n` rows, not on every point.
+
+    Autograd's own went back through the dense `(n_groups * size, D)` copy (a comparison,
+    a division and a gather over every padded point): a fifth of a training step. The
+    gradient is amax's: a group's gradient split evenly over the rows equal to its maximum.
+    Where the maximum is 0 amax also counts the padded points, and this does not; those rows
+    hold a ReLU's zeros, whose own gradient is 0 whatever arrives, so every parameter's
+    gradient is amax's.
+    """
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx,
+        x: torch.Tensor,
+        where: torch.Tensor,
+        n_groups: int,
+        size: int,
+    ) -> torch.Tensor:
+        pooled = _dense_max(x, where, n_groups, size)
+        group = where // size
+        ctx.save_for_backward(x, pooled, group)
+        return pooled
+
+    @staticmethod
+    def backward(  # type: ignore[override]
+        ctx: torch.autograd.function.FunctionCtx, grad: torch.Tensor
+    ) -> tuple[torch.Tensor, None, None, None]:
+        x, pooled, group = ctx.saved_tensors  # type: ignore[attr-defined]
+        at_max = (x == pooled.index_select(0, group)).to(x.dtype)  # (n, D)
+        ties = torch.zeros_like(pooled).index_add_(0, group, at_max).clamp_min_(1.0)
+        return (grad / ties).index_select(0, group) * at_max, None, None, None
 
 
 class EncoderLayer(nn.Module):

@@ -131,6 +131,42 @@ class TrainResult:
     stopped_early: bool = False
 
 
+def adamw(model: nn.Module, lr: float, weight_decay: float) -> torch.optim.AdamW:
+    """The training's optimizer: AdamW over every parameter of `model`.
+
+    Fused (one kernel for every parameter's update): the per-parameter loop of the default
+    was 16 ms of a 32-sample step of the small model on one CPU thread, fused 2 ms.
+    """
+    return torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay, fused=True)
+
+
+def train_step(
+    step_loss: Callable[[Batch], LossTerms],
+    model: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    batch: Batch,
+    grad_clip: float,
+) -> LossTerms:
+    """One optimisation step on `batch`: loss, backward, gradient-norm clipping, update.
+
+    Args:
+        step_loss: the loss of a batch (the model's `loss`, or its DDP wrapper).
+        model: the model whose parameters are clipped.
+        optimizer: its optimizer.
+        batch: the batch.
+        grad_clip: the largest gradient norm.
+
+    Returns:
+        The loss terms (before the update).
+    """
+    terms = step_loss(batch)
+    optimizer.zero_grad(set_to_none=True)
+    terms.total.backward()  # type: ignore[no-untyped-call]
+    nn.utils.clip_grad_norm_(model.parameters(), grad_clip, foreach=True)
+    optimizer.step()
+    return terms
+
+
 def learning_rate(base: float, epoch: int, epochs: int) -> float:
     """The learning rate of a 0-based `epoch`: `base` halved at each of `LR_HALVINGS`."""
     milestones = [round(f * epochs) for f in LR_HALVINGS]
@@ -318,9 +354,7 @@ def _train(
     if ddp is None or ddp.rank == 0:
         finish_epoch_files(out)
     model = build_model(config.model_name, model_config, points).to(dev)
-    optimizer = torch.optim.AdamW(
-        model.parameters(), lr=config.lr, weight_decay=config.weight_decay
-    )
+    optimizer = adamw(model, config.lr, config.weight_decay)
     trainable: TrainableModel = model  # type: ignore[assignment]
     step_loss: Callable[[Batch], LossTerms] = trainable.loss
     if ddp is not None:
@@ -372,11 +406,7 @@ def _train(
         seen = 0
         model.train()
         for step, batch in enumerate(batches):
-            terms = step_loss(batch)
-            optimizer.zero_grad(set_to_none=True)
-            terms.total.backward()  # type: ignore[no-untyped-call]
-            nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-            optimizer.step()
+            terms = train_step(step_loss, model, optimizer, batch, config.grad_clip)
             floats = terms.as_floats()
             size = len(batch)
             if ddp is not None:

@@ -1,13 +1,15 @@
 """Benchmark: training samples per second before and after issue 17, side by side in one run.
 
-    python -m tools.bench_train [--data RUN ...] [--cache DIR] [--batch-size 32] [--steps 20]
-        [--no-doc]
+    python -m tools.bench_train [--data RUN ...] [--batch-size 32] [--steps 20] [--no-doc]
 
-One training step as `predictor.train.train` takes it: the batch gathered from the samples,
-forward, loss, backward, gradient clipping and the AdamW step, on a `risk_aware` model of the
-`small` config (randomly initialised: the speed does not depend on the weights), one core,
-one torch thread (tools.bench_inference). Four setups of the same model, from the same
-initial weights, their steps interleaved so that the machine's load falls on all alike:
+One training step as `predictor.train.train` takes it (`predictor.train.train_step`; in the
+code before it, what `train` did inline): the batch gathered from the samples, forward, loss,
+backward, gradient clipping and the AdamW step, on a `risk_aware` model of the `small` config
+(randomly initialised: the speed does not depend on the weights), one core, one torch thread.
+Four setups of the same model, from the same initial weights, each in two codes (main at
+`tools.bench_before.BEFORE`, before issue 19's speed work, and this tree: a worker process
+each, `tools.bench_worker`), their steps interleaved so that the machine's load falls on all
+alike:
 
 - before: batches drawn at random (each padded to its largest sample), dropout 0.1 on the
   attention weights too, fixed query centres (the training before issue 17);
@@ -26,73 +28,39 @@ docs/benchmarks.md.
 
 from __future__ import annotations
 
+import os
+
+if hasattr(os, "sched_setaffinity"):  # the workers inherit the one core
+    os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
+
 import statistics
 import tempfile
-import time
-from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
-from torch import nn
 
-from predictor.build import TrainableModel, build_model
 from predictor.config import model_config
-from predictor.samples import Samples, bucketed_batches, load_samples
+from predictor.samples import Samples, load_samples
+from tools.bench_before import BEFORE, ROOT, Worker, before_tree
 from tools.bench_inference import make_run
 from tools.benchdoc import benchmark_parser, this_command, write_figures, write_section
 
 WARM_UPS = 3
-
-
-@dataclass
-class Setup:
-    """One way of training the same model, and its measured steps."""
-
-    name: str
-    bucket: bool
-    attention_dropout: float
-    query_centre_update: bool
-    model: nn.Module | None = None
-    optimizer: torch.optim.Optimizer | None = None
-    batches: Iterator[np.ndarray] | None = None
-    times: list[float] = field(default_factory=list)
-    sizes: list[tuple[int, int]] = field(default_factory=list)
-
-
 SETUPS = (
-    Setup("before", bucket=False, attention_dropout=0.1, query_centre_update=False),
-    Setup("bucketed", bucket=True, attention_dropout=0.1, query_centre_update=False),
-    Setup("no attention dropout", bucket=False, attention_dropout=0.0, query_centre_update=False),
-    Setup("after", bucket=True, attention_dropout=0.0, query_centre_update=True),
+    {"name": "before", "bucket": False, "attention_dropout": 0.1, "query_centre_update": False},
+    {"name": "bucketed", "bucket": True, "attention_dropout": 0.1, "query_centre_update": False},
+    {
+        "name": "no attention dropout",
+        "bucket": False,
+        "attention_dropout": 0.0,
+        "query_centre_update": False,
+    },
+    {"name": "after", "bucket": True, "attention_dropout": 0.0, "query_centre_update": True},
 )
-
-
-def _batches(samples: Samples, batch_size: int, bucket: bool) -> Iterator[np.ndarray]:
-    """Epoch after epoch of batch indices, shuffled (seed 0), bucketed or drawn at random."""
-    rng = np.random.default_rng(0)
-    sizes = samples.sizes()
-    while True:
-        if bucket:
-            yield from bucketed_batches(sizes, batch_size, rng)
-        else:
-            order = rng.permutation(len(samples))
-            yield from (order[i : i + batch_size] for i in range(0, len(order), batch_size))
-
-
-def _step(setup: Setup, samples: Samples) -> float:
-    assert setup.model is not None and setup.optimizer is not None and setup.batches is not None
-    trainable: TrainableModel = setup.model  # type: ignore[assignment]
-    t0 = time.process_time()
-    batch = samples.batch(next(setup.batches))
-    terms = trainable.loss(batch)
-    setup.optimizer.zero_grad(set_to_none=True)
-    terms.total.backward()  # type: ignore[no-untyped-call]
-    nn.utils.clip_grad_norm_(setup.model.parameters(), 1000.0)
-    setup.optimizer.step()
-    setup.sizes.append((int(batch.agents.shape[1]), int(batch.map.shape[1])))
-    return time.process_time() - t0
+"""The training setups (`tools.bench_worker.train_setup`), each timed in both codes."""
+CODES = ("before", "now")
+"""The code of `tools.bench_before.BEFORE` (issue 19's speed work not yet begun) and this
+tree's."""
 
 
 def main() -> None:
@@ -100,77 +68,74 @@ def main() -> None:
     parser.add_argument(
         "--data", type=Path, nargs="+", help="run or dataset folders (default: a new run)"
     )
-    parser.add_argument("--cache", type=Path, help="sample cache folder (default: none)")
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--steps", type=int, default=20)
     args = parser.parse_args()
-    torch.set_num_threads(1)
     base = model_config("risk_aware", "small")
     with tempfile.TemporaryDirectory() as tmp:
         folders = args.data or [make_run(Path(tmp) / "run")]
         samples = Samples.concat(
-            [load_samples(f, None, base.task, cache_dir=args.cache or False) for f in folders],
-            base.task,
+            [load_samples(f, None, base.task, cache_dir=False) for f in folders], base.task
         )
-    data = ", ".join(f"`{f}`" for f in folders) if args.data else "a short ring_merge run"
-    points = np.random.default_rng(0).normal(0.0, 20.0, (base.n_end, 2))
-    torch.manual_seed(0)
-    first = None
-    for setup in SETUPS:
-        config = model_config(
-            "risk_aware",
-            "small",
-            attention_dropout=setup.attention_dropout,
-            query_centre_update=setup.query_centre_update,
-        )
-        setup.model = build_model("risk_aware", config, points)
-        if first is None:
-            first = setup.model.state_dict()
-        setup.model.load_state_dict(first)  # the same initial weights for every setup
-        setup.model.train()
-        setup.optimizer = torch.optim.AdamW(setup.model.parameters(), lr=1e-4, weight_decay=0.01)
-        setup.batches = _batches(samples, args.batch_size, setup.bucket)
-    for i in range(WARM_UPS + args.steps):
-        for setup in SETUPS:  # interleaved: the machine's load falls on every setup alike
-            seconds = _step(setup, samples)
-            if i >= WARM_UPS:
-                setup.times.append(seconds)
-            else:
-                setup.sizes.pop()
-
-    medians = {s.name: statistics.median(s.times) for s in SETUPS}
-    before = medians["before"]
+        trees = {"before": before_tree(BEFORE, Path(tmp) / "before"), "now": ROOT}
+        workers = {code: Worker(tree, f"{code} code") for code, tree in trees.items()}
+        try:
+            data = [str(Path(f).resolve()) for f in folders]
+            params = {
+                code: w.call("train_setup", data=data, batch_size=args.batch_size, setups=SETUPS)
+                for code, w in workers.items()
+            }
+            times: dict[tuple[str, str], list[float]] = {}
+            sizes: dict[tuple[str, str], list[list[int]]] = {}
+            for i in range(WARM_UPS + args.steps):
+                # Interleaved, one step at a time: the machine's load falls on all alike.
+                for setup in SETUPS:
+                    for code, w in workers.items():
+                        out = w.call("train", setup=setup["name"], calls=1)
+                        if i >= WARM_UPS:
+                            times.setdefault((code, setup["name"]), []).extend(out["times"])
+                            sizes.setdefault((code, setup["name"]), []).extend(out["sizes"])
+        finally:
+            for w in workers.values():
+                w.close()
+    data_text = ", ".join(f"`{f}`" for f in folders) if args.data else "a short ring_merge run"
+    medians = {key: statistics.median(t) for key, t in times.items()}
+    before = medians[("before", "before")]
     n_agents, n_lines = samples.sizes().T
-    params = sum(p.numel() for p in SETUPS[0].model.parameters())  # type: ignore[union-attr]
     rows = []
-    for s in SETUPS:
-        step = medians[s.name]
-        n, m = np.median(np.array(s.sizes), axis=0)
-        rows.append(
-            f"| {s.name} | {step * 1e3:.0f} | {min(s.times) * 1e3:.0f} | "
-            f"{args.batch_size / step:.1f} | {before / step:.2f}x | {n:.0f} / {m:.0f} |"
-        )
+    for setup in SETUPS:
+        for code in CODES:
+            key = (code, setup["name"])
+            step = medians[key]
+            n, m = np.median(np.array(sizes[key]), axis=0)
+            rows.append(
+                f"| {setup['name']} | {code} | {step:.0f} | {min(times[key]):.0f} | "
+                f"{args.batch_size * 1e3 / step:.1f} | {before / step:.2f}x | {n:.0f} / {m:.0f} |"
+            )
     body = (
-        f"risk_aware (small), {params:,} parameters, batches of {args.batch_size} from the "
-        f"{len(samples)} onset samples of {data} (agents per sample: median "
+        f"risk_aware (small), {params['now']:,} parameters, batches of {args.batch_size} from "
+        f"the {len(samples)} onset samples of {data_text} (agents per sample: median "
         f"{np.median(n_agents):.0f}, max {n_agents.max()}; polylines: median "
         f"{np.median(n_lines):.0f}, max {n_lines.max()}); median of {args.steps} steps after "
-        f"{WARM_UPS} warm-ups per setup, the four setups' steps interleaved (batch gathering, "
-        "forward, loss, backward, clipping, AdamW), CPU time of one torch thread. before: "
-        "random batches, attention dropout 0.1, fixed query centres; after: bucketed "
-        "batches, no attention dropout, the query-centre update.\n\n"
-        "| setup | step median (CPU ms) | fastest (CPU ms) | samples/s | speed-up | batch N / M "
-        "(median) |\n|---|---:|---:|---:|---:|---:|\n" + "\n".join(rows) + "\n"
+        f"{WARM_UPS} warm-ups per setup and code, every setup's steps in both codes "
+        "interleaved (batch gathering, forward, loss, backward, clipping, AdamW), CPU time of "
+        "one torch thread, each code a worker process on the same core "
+        f"(`tools.bench_worker`). Code: `before` is main at {BEFORE} (before issue 19's "
+        "speed work), `now` this tree. Setups: before: random batches, attention dropout 0.1, "
+        "fixed query centres; after: bucketed batches, no attention dropout, the "
+        "query-centre update. Speed-up: against the before setup in the before code.\n\n"
+        "| setup | code | step median (CPU ms) | fastest (CPU ms) | samples/s | speed-up "
+        "| batch N / M (median) |\n|---|---|---:|---:|---:|---:|---:|\n" + "\n".join(rows) + "\n"
     )
     print(body)
-    after = medians["after"]
+    after = medians[("now", "after")]
     write_figures(
         args.json,
         [
             (
                 "training samples/s, risk_aware small, one thread",
-                f"{args.batch_size / after:.1f}",
-                f"{before / after:.2f}x before's {args.batch_size / before:.1f}",
+                f"{args.batch_size * 1e3 / after:.1f}",
+                f"{before / after:.2f}x before's {args.batch_size * 1e3 / before:.1f}",
             )
         ],
     )

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from predictor import layers
 from predictor.config import ModelConfig, model_config
 from predictor.decoder import LayerPrediction
 from predictor.encoder import scene_tensors
@@ -236,3 +237,31 @@ def test_polyline_encoder_is_mtrs_pointnet() -> None:
     assert got.shape == (3, 5, 16)
     torch.testing.assert_close(got, _reference_pointnet(enc, points, valid), rtol=1e-5, atol=1e-6)
     assert torch.equal(got[0, 1], torch.zeros(16))
+
+
+def _parameter_gradients(enc: PolylineEncoder, points: torch.Tensor, valid: torch.Tensor,
+                         weights: torch.Tensor) -> dict[str, torch.Tensor]:  # fmt: skip
+    enc.zero_grad()
+    (enc(points, valid) * weights).sum().backward()
+    return {name: p.grad.clone() for name, p in enc.named_parameters() if p.grad is not None}
+
+
+def test_polyline_encoder_gradients_are_those_of_the_dense_max_pool(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The max-pool's own backward (on the valid points only) gives every parameter the
+    gradient autograd gives through the dense amax, ties split alike."""
+    torch.manual_seed(0)
+    enc = PolylineEncoder(7, 32, 16, 3).double()
+    points = torch.randn(4, 6, 10, 7, dtype=torch.float64)
+    points[2, 3, 5:] = points[2, 3, 4]  # repeated points: equal maxima to split
+    valid = torch.rand(4, 6, 10) < 0.7
+    valid[0, 1] = False
+    valid[2, 3, 4:] = True
+    weights = torch.randn(4, 6, 16, dtype=torch.float64)
+    got = _parameter_gradients(enc, points, valid, weights)
+    monkeypatch.setattr(layers, "_max_pool", layers._dense_max)
+    want = _parameter_gradients(enc, points, valid, weights)
+    assert got.keys() == want.keys() and len(got) == len(list(enc.parameters()))
+    for name in got:
+        torch.testing.assert_close(got[name], want[name], rtol=1e-10, atol=1e-12, msg=name)
