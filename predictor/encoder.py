@@ -15,7 +15,13 @@ import torch
 from torch import nn
 
 from predictor.config import ModelConfig
-from predictor.features import AGENT_LAYOUT, MAP_LAYOUT, RISK_LAYOUT, TRAJECTORY_LAYOUT
+from predictor.features import (
+    AGENT_LAYOUT,
+    MAP_LAYOUT,
+    RISK_LAYOUT,
+    TRAJECTORY_LAYOUT,
+    FieldLayout,
+)
 from predictor.layers import (
     EncoderLayer,
     KeyMask,
@@ -80,22 +86,31 @@ def polyline_centres(points: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
 _FUSED = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y", "vx", "vy")
 
 
+def _scale(layout: FieldLayout, *extra: torch.Tensor) -> torch.Tensor:
+    """The factors that bring `layout`'s inputs to about unit scale, then `extra`'s."""
+    return torch.cat([torch.from_numpy(layout.inverse_scales()), *extra])
+
+
 class SceneEncoder(nn.Module):
     """PolyEnc for agents, map and (with RSE) risk, the Transformer encoder, the dense head."""
 
     future_times: torch.Tensor
-    agent_input_scale: torch.Tensor
-    map_input_scale: torch.Tensor
-    risk_input_scale: torch.Tensor
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        d = config.d_encoder
+        d, n = config.d_encoder, config.polyline_layers
         self.config = config
-        self.agent_encoder = PolylineEncoder(len(AGENT_LAYOUT) + 1, d, d, config.polyline_layers)
-        self.map_encoder = PolylineEncoder(len(MAP_LAYOUT), d, d, config.polyline_layers)
+        # Inputs enter at about unit scale (`FieldLayout.scales`); the agents' and the risk's
+        # last input is the point's valid flag.
+        flag = torch.ones(1)
+        self.agent_encoder = PolylineEncoder(
+            len(AGENT_LAYOUT) + 1, d, d, n, _scale(AGENT_LAYOUT, flag), valid_flag=True
+        )
+        self.map_encoder = PolylineEncoder(len(MAP_LAYOUT), d, d, n, _scale(MAP_LAYOUT))
         self.risk_encoder = (
-            PolylineEncoder(len(RISK_LAYOUT) + 1, d, d, config.polyline_layers)
+            PolylineEncoder(
+                len(RISK_LAYOUT) + 1, d, d, n, _scale(RISK_LAYOUT, flag), valid_flag=True
+            )
             if config.rse
             else None
         )
@@ -110,13 +125,6 @@ class SceneEncoder(nn.Module):
         self.dense_output = TrajectoryOutput()
         self.dense_future_encoder = mlp([tf * 4, d, d])
         self.dense_fusion = mlp([2 * d, d, d])
-        # Inputs enter at about unit scale (`FieldLayout.scales`); the trailing 1 is the
-        # valid flag.
-        for name, layout in (("agent", AGENT_LAYOUT), ("map", MAP_LAYOUT), ("risk", RISK_LAYOUT)):
-            scale = torch.from_numpy(layout.inverse_scales())
-            if name != "map":
-                scale = torch.cat([scale, torch.ones(1)])
-            self.register_buffer(f"{name}_input_scale", scale, persistent=False)
         self.register_buffer(
             "future_times",
             torch.tensor(config.task.future_times, dtype=torch.float32),
@@ -162,9 +170,8 @@ class SceneEncoder(nn.Module):
             map_valid: `(B, M, P)` bool.
         """
         a_valid_steps = agents_valid
-        a_in = torch.cat([agents, a_valid_steps[..., None].to(agents.dtype)], dim=-1)
-        f_a = self.agent_encoder(a_in * self.agent_input_scale, a_valid_steps)
-        f_m = self.map_encoder(map * self.map_input_scale, map_valid)
+        f_a = self.agent_encoder(agents, a_valid_steps)
+        f_m = self.map_encoder(map, map_valid)
         a_valid = a_valid_steps.any(dim=-1)
         m_valid = map_valid.any(dim=-1)
         a_pos = agent_positions(agents, a_valid_steps)
@@ -173,8 +180,7 @@ class SceneEncoder(nn.Module):
         positions = [a_pos, m_pos]
         valid = [a_valid, m_valid]
         if self.risk_encoder is not None:
-            r_in = torch.cat([risk, a_valid_steps[..., None].to(risk.dtype)], dim=-1)
-            tokens.append(self.risk_encoder(r_in * self.risk_input_scale, a_valid_steps))
+            tokens.append(self.risk_encoder(risk, a_valid_steps))
             positions.append(a_pos)
             valid.append(a_valid)
         x = torch.cat(tokens, dim=1)

@@ -186,21 +186,50 @@ class PolylineEncoder(nn.Module):
     concatenation: the second MLP's first layer is split into the point part and the pooled
     part, the latter applied once per polyline. Both MLPs end in a ReLU, so their outputs are
     >= 0 and a max-pool into zeros equals the max over the valid points.
+
+    The inputs' scaling (`input_scale`) and, with `valid_flag`, the input that is the
+    point's valid flag (the last of `d_in`, 1 on every point the MLP sees) are folded into
+    the first layer's weights and bias: the same function, without an elementwise pass over
+    every point and a concatenation.
+
+    Args:
+        d_in: input features per point (the valid flag included).
+        d_hidden: width of both MLPs.
+        d_out: output width.
+        n_layers: layers of each MLP.
+        input_scale: `(d_in,)` factors the inputs are multiplied by first (None: 1).
+        valid_flag: the last input is the valid flag, which `forward` does not take.
     """
 
-    def __init__(self, d_in: int, d_hidden: int, d_out: int, n_layers: int) -> None:
+    input_scale: torch.Tensor
+
+    def __init__(
+        self,
+        d_in: int,
+        d_hidden: int,
+        d_out: int,
+        n_layers: int,
+        input_scale: torch.Tensor | None = None,
+        valid_flag: bool = False,
+    ) -> None:
         super().__init__()
         self.pre = mlp([d_in] + [d_hidden] * n_layers, final_activation=True)
         self.post = mlp([2 * d_hidden] + [d_hidden] * n_layers, final_activation=True)
         self.out = mlp([d_hidden, d_hidden, d_out])
         self.d_hidden = d_hidden
         self.d_out = d_out
+        self.valid_flag = valid_flag
+        scale = torch.ones(d_in) if input_scale is None else input_scale.detach().float()
+        if scale.shape != (d_in,):
+            raise ValueError(f"input_scale must be ({d_in},), got {tuple(scale.shape)}")
+        self.register_buffer("input_scale", scale.clone(), persistent=False)
 
     def forward(self, points: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         """Encode.
 
         Args:
-            points: `(B, K, P, d_in)` point features of K polylines of P points.
+            points: `(B, K, P, F)` point features of K polylines of P points, unscaled;
+                F = d_in, or d_in - 1 with `valid_flag`.
             valid: `(B, K, P)` bool.
 
         Returns:
@@ -210,7 +239,13 @@ class PolylineEncoder(nn.Module):
         h = self.d_hidden
         where = valid.reshape(-1).nonzero().squeeze(1)  # (n,) flat point indices
         polyline = where // p  # (n,) flat polyline index in B * K
-        x = self.pre(points.reshape(b * k * p, -1)[where])  # (n, H), >= 0
+        first = self.pre[0]
+        assert isinstance(first, nn.Linear)
+        weight, bias = first.weight * self.input_scale, first.bias
+        if self.valid_flag:
+            weight, bias = weight[:, :-1], bias + weight[:, -1]
+        x = functional.linear(points.reshape(b * k * p, -1)[where], weight, bias)
+        x = self.pre[1:](x)  # (n, H), >= 0
         pooled = _max_pool(x, where, b * k, p)
         first = self.post[0]
         assert isinstance(first, nn.Linear)
@@ -219,12 +254,10 @@ class PolylineEncoder(nn.Module):
         ).index_select(0, polyline)
         y = self.post[1:](y)  # (n, H), >= 0
         pooled = _max_pool(y, where, b * k, p)
-        # index_copy, not `out[mask] = ...`: a traced assignment drops the value's leading
-        # dimensions of size 1 with constant sizes, and one valid polyline would bake in.
-        encoded = valid.any(dim=-1).reshape(-1).nonzero().squeeze(1)
-        out = points.new_zeros((b * k, self.d_out))
-        out = out.index_copy(0, encoded, self.out(pooled.index_select(0, encoded)))
-        return out.view(b, k, self.d_out)
+        # Every polyline through the output MLP (a quarter of them are padding: cheaper than
+        # picking the others out and scattering them back), the padding zeroed.
+        encoded = valid.any(dim=-1).reshape(-1, 1).to(pooled.dtype)
+        return (self.out(pooled) * encoded).view(b, k, self.d_out)
 
 
 def _max_pool(x: torch.Tensor, where: torch.Tensor, n_groups: int, size: int) -> torch.Tensor:

@@ -265,3 +265,17 @@ def test_polyline_encoder_gradients_are_those_of_the_dense_max_pool(
     assert got.keys() == want.keys() and len(got) == len(list(enc.parameters()))
     for name in got:
         torch.testing.assert_close(got[name], want[name], rtol=1e-10, atol=1e-12, msg=name)
+
+
+def test_polyline_encoder_folds_the_input_scale_and_the_valid_flag_into_its_first_layer() -> None:
+    torch.manual_seed(0)
+    scale = torch.rand(8) + 0.5
+    enc = PolylineEncoder(8, 32, 16, 3, scale, valid_flag=True)
+    points = torch.randn(3, 5, 10, 7)
+    valid = torch.rand(3, 5, 10) < 0.6
+    valid[0, 1] = False
+    with_flag = torch.cat([points, valid[..., None].float()], dim=-1) * scale
+    plain = PolylineEncoder(8, 32, 16, 3)
+    plain.load_state_dict(enc.state_dict())
+    torch.testing.assert_close(enc(points, valid), plain(with_flag, valid), rtol=1e-5, atol=1e-6)
+    assert torch.equal(enc(points, valid)[0, 1], torch.zeros(16))
