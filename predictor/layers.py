@@ -241,7 +241,8 @@ class PolylineEncoder(nn.Module):
         polyline = where // p  # (n,) flat polyline index in B * K
         first = self.pre[0]
         assert isinstance(first, nn.Linear)
-        weight, bias = first.weight * self.input_scale, first.bias
+        weight: torch.Tensor = first.weight * self.input_scale
+        bias: torch.Tensor = first.bias
         if self.valid_flag:
             weight, bias = weight[:, :-1], bias + weight[:, -1]
         x = functional.linear(points.reshape(b * k * p, -1)[where], weight, bias)
@@ -257,7 +258,8 @@ class PolylineEncoder(nn.Module):
         # Every polyline through the output MLP (a quarter of them are padding: cheaper than
         # picking the others out and scattering them back), the padding zeroed.
         encoded = valid.any(dim=-1).reshape(-1, 1).to(pooled.dtype)
-        return (self.out(pooled) * encoded).view(b, k, self.d_out)
+        out: torch.Tensor = self.out(pooled) * encoded
+        return out.view(b, k, self.d_out)
 
 
 def _max_pool(x: torch.Tensor, where: torch.Tensor, n_groups: int, size: int) -> torch.Tensor:
