@@ -13,8 +13,10 @@ times the median). Samples are real: a short `cosim run` on `ring_merge` (or `--
 The runtimes (`predictor.config.RUNTIMES`: ONNX Runtime and eager PyTorch) are timed side by
 side in one process, interleaved in rounds, CPU time of `predict` (the graph and NMS); and,
 separately, building the batch from the tables (`predictor.samples.samples_from_tables`) and
-one whole prediction step of the loop in each runtime. The process is pinned to one core and
-torch and ONNX Runtime to one thread before anything is timed.
+one whole prediction step of the loop in each runtime; and the checkpoints' `predict` in the
+code before issue 19's speed work (`tools.bench_before.BEFORE`) beside this tree's, a worker
+process each. The process is pinned to one core (the workers inherit it) and torch and ONNX
+Runtime to one thread before anything is timed.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from predictor.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint  # noqa: E
 from predictor.config import DEFAULT_RUNTIME, RUNTIMES, TaskConfig, model_config  # noqa: E402
 from predictor.runtime import runtime_predictor  # noqa: E402
 from predictor.samples import STATE_COLUMNS, load_samples, samples_from_tables  # noqa: E402
+from tools.bench_before import BEFORE, ROOT, Worker, before_tree  # noqa: E402
 from tools.benchdoc import benchmark_parser, write_figures, write_section  # noqa: E402
 
 BATCHES = (1, 4, 8)
@@ -164,6 +167,40 @@ def loop_latency(run: Path, checkpoint: Path, repeat: int) -> list[tuple[int, st
     return out
 
 
+def before_and_now(
+    checkpoints: list[Path], data: Path, folder: Path, repeat: int
+) -> list[tuple[str, int, str, dict[str, tuple[float, float]]]]:
+    """(checkpoint, targets, runtime, {code: (median, p95)}) of `predict` in two codes.
+
+    The code of `tools.bench_before.BEFORE` and this tree's, each a worker process on this
+    core (`tools.bench_worker`), their calls interleaved in `ROUNDS` rounds.
+    """
+    trees = {"before": before_tree(BEFORE, folder), "now": ROOT}
+    out = []
+    for path in checkpoints:
+        workers = {code: Worker(tree, f"{code} code") for code, tree in trees.items()}
+        try:
+            for w in workers.values():
+                w.call("predict_setup", checkpoint=str(path.resolve()), data=str(data),
+                       batches=list(BATCHES), runtimes=list(RUNTIMES))  # fmt: skip
+            for b in BATCHES:
+                for r in RUNTIMES:
+                    times: dict[str, list[float]] = {code: [] for code in workers}
+                    for _ in range(ROUNDS):
+                        for code, w in workers.items():
+                            calls = max(1, repeat // ROUNDS)
+                            times[code] += w.call("predict", runtime=r, targets=b, calls=calls)
+                    stats = {}
+                    for code, t in times.items():
+                        t.sort()
+                        stats[code] = (statistics.median(t), t[min(len(t) - 1, int(0.95 * len(t)))])
+                    out.append((path.name, b, r, stats))
+        finally:
+            for w in workers.values():
+                w.close()
+    return out
+
+
 def verdict(label: str, rows: list[tuple[str, str, int, int, str, float, float]]) -> list[str]:
     """Issue 19's latency targets, met or missed, for the rows of `label` in the default runtime."""
     out = []
@@ -234,6 +271,7 @@ def main() -> None:
             for path in checkpoints
             for row in loop_latency(run, path, args.repeat // 2)
         ]
+        codes = before_and_now(checkpoints, Path(data).resolve(), Path(tmp) / "before", args.repeat)
     load_after = os.getloadavg()[0]
 
     torch_ms = {(r[0], r[3]): r[5] for r in rows if r[4] == "torch"}
@@ -269,6 +307,21 @@ def main() -> None:
     lines += [
         f"| {n} | {b} | {r} | {m:.1f} | {p:.1f} | {step_torch[(n, b)] / m:.2f}x |"
         for n, b, r, m, p in in_loop
+    ]
+    lines += [
+        "",
+        f"Before and after issue 19's speed work: `predict` in main's code at {BEFORE} and in "
+        "this tree, each a worker process on the same core (`tools.bench_worker`), their calls"
+        f" interleaved in {ROUNDS} rounds, {args.repeat} calls each:",
+        "",
+        "| checkpoint | targets | runtime | before median (ms) | p95 (ms) | now median (ms) "
+        "| p95 (ms) | before / now |",
+        "|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {n} | {b} | {r} | {c['before'][0]:.1f} | {c['before'][1]:.1f} | {c['now'][0]:.1f} "
+        f"| {c['now'][1]:.1f} | {c['before'][0] / c['now'][0]:.2f}x |"
+        for n, b, r, c in codes
     ]
     first = models[0][0]
     verdicts = verdict(first, [r for r in rows if r[0] == first])
