@@ -152,7 +152,9 @@ class KeyMask:
     def of(valid: torch.Tensor, dtype: torch.dtype = torch.float32) -> KeyMask:
         """The mask of `(B, S)` bool valid flags, in `dtype`."""
         zero = torch.zeros((), dtype=dtype, device=valid.device)
-        bias = torch.where(valid, zero, torch.full_like(zero, MASKED_SCORE))
+        # In a half-precision dtype -1e9 would be -inf, and a row of padding alone NaN.
+        masked = max(MASKED_SCORE, torch.finfo(dtype).min)
+        bias = torch.where(valid, zero, torch.full_like(zero, masked))
         return KeyMask(bias[:, None, None, :], valid.any(dim=-1).to(dtype)[:, None, None])
 
 
