@@ -260,8 +260,10 @@ def test_polyline_encoder_gradients_are_those_of_the_dense_max_pool(
     valid[2, 3, 4:] = True
     weights = torch.randn(4, 6, 16, dtype=torch.float64)
     got = _parameter_gradients(enc, points, valid, weights)
+    encoded = enc(points, valid)
     monkeypatch.setattr(layers, "_max_pool", layers._dense_max)
     want = _parameter_gradients(enc, points, valid, weights)
+    assert torch.equal(encoded, enc(points, valid))  # the training's maxima are the same
     assert got.keys() == want.keys() and len(got) == len(list(enc.parameters()))
     for name in got:
         torch.testing.assert_close(got[name], want[name], rtol=1e-10, atol=1e-12, msg=name)
