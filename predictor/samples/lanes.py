@@ -88,45 +88,66 @@ def map_polylines(
 
     Points within `task.map_radius` of the origin are kept; each unbroken run of kept points
     of one lane is cut into polylines of `task.polyline_points` points; the `max_polylines`
-    polylines with the nearest point are kept, nearest first.
+    polylines with the nearest point are kept, nearest first. `map_polylines_around` of one
+    origin.
     """
+    feats, valid = map_polylines_around(lanes, np.asarray(origin, np.float64)[None], task)
+    return feats[0], valid[0]
+
+
+def map_polylines_around(
+    lanes: LanePoints, origins: FloatArray, task: TaskConfig
+) -> tuple[AnyArray, BoolArray]:
+    """`map_polylines` of E origins `(E, 3)` at once: `(E, M, P, F)` and `(E, M, P)`.
+
+    Each origin's polylines are what it alone would give; the points of every origin go
+    through each step together (the loop's targets: a few numpy calls instead of a few per
+    target).
+    """
+    e_n = len(origins)
     m_max, p_max = task.max_polylines, task.polyline_points
-    feats = np.zeros((m_max, p_max, len(MAP_LAYOUT)), np.float32)
-    valid = np.zeros((m_max, p_max), np.bool_)
-    # The points in a box 1 m wider than the radius around the origin first (a rotation
+    feats = np.zeros((e_n, m_max, p_max, len(MAP_LAYOUT)), np.float32)
+    valid = np.zeros((e_n, m_max, p_max), np.bool_)
+    # The points in a box 1 m wider than the radius around each origin first (a rotation
     # keeps distances, to far less than 1 m): each point's frame and distance is then the
     # same computation as over the whole map, for a fraction of its points.
     r = task.map_radius
-    near = np.flatnonzero(
-        (np.abs(lanes.xy[:, 0] - origin[0]) <= r + 1.0)
-        & (np.abs(lanes.xy[:, 1] - origin[1]) <= r + 1.0)
+    box = (np.abs(lanes.xy[None, :, 0] - origins[:, 0, None]) <= r + 1.0) & (
+        np.abs(lanes.xy[None, :, 1] - origins[:, 1, None]) <= r + 1.0
     )
-    local = to_agent_frame(lanes.xy[near], origin)
+    target, near = np.nonzero(box)  # by origin, then by point: each origin's points in order
+    local = to_agent_frame(lanes.xy[near], origins[target].T)
     dist = np.hypot(local[:, 0], local[:, 1])
     keep = dist <= r
     if not keep.any():
         return feats, valid
-    idx = near[keep]
-    local, dist = local[keep], dist[keep]
-    # A run breaks where the lane changes or a dropped point lies between two kept ones.
+    target, idx, local, dist = target[keep], near[keep], local[keep], dist[keep]
+    # A run breaks where the origin or the lane changes or a dropped point lies between two
+    # kept ones.
     breaks = np.ones(len(idx), np.bool_)
-    breaks[1:] = (np.diff(idx) != 1) | (np.diff(lanes.lane[idx]) != 0)
+    breaks[1:] = (np.diff(idx) != 1) | (np.diff(lanes.lane[idx]) != 0) | (np.diff(target) != 0)
     run = np.cumsum(breaks) - 1
     run_start = np.flatnonzero(breaks)
     pos_in_run = np.arange(len(idx)) - run_start[run]
     # A polyline starts with each run and every `p_max` points into it: its index counts
-    # the starts (the points are in order, so this is the rank of (run, chunk)).
+    # the starts (the points are in order, so this is the rank of (origin, run, chunk)).
     pos = pos_in_run % p_max
-    poly = np.cumsum(pos == 0) - 1
+    starts = pos == 0
+    poly = np.cumsum(starts) - 1
     n_poly = int(poly[-1]) + 1
+    poly_target = target[starts]
     poly_dist = np.full(n_poly, np.inf)
     np.minimum.at(poly_dist, poly, dist)
-    order = np.argsort(poly_dist, kind="stable")[:m_max]
+    # Nearest first within each origin, ties in polyline order (a stable sort of each).
+    order = np.lexsort((poly_dist, poly_target))
+    first = np.searchsorted(poly_target[order], np.arange(e_n))
+    rank = np.arange(n_poly) - first[poly_target[order]]
     slot = np.full(n_poly, -1, np.int64)
-    slot[order] = np.arange(len(order))
+    slot[order] = np.where(rank < m_max, rank, -1)
     point_slot = slot[poly]
     kept = point_slot >= 0
-    c, s = np.cos(origin[2]), np.sin(origin[2])
+    heading = origins[target, 2]
+    c, s = np.cos(heading), np.sin(heading)
     d = lanes.direction[idx]
     values = {
         "x": local[:, 0],
@@ -137,6 +158,7 @@ def map_polylines(
         "internal": lanes.internal[idx].astype(np.float64),
     }
     rows = MAP_LAYOUT.stack(values)
-    feats[point_slot[kept], pos[kept]] = rows[kept]
-    valid[point_slot[kept], pos[kept]] = True
+    at = target[kept], point_slot[kept], pos[kept]
+    feats[at] = rows[kept]
+    valid[at] = True
     return feats, valid

@@ -14,7 +14,7 @@ from predictor.contract.window import NEIGHBOUR_RADIUS, collision_group
 from predictor.features import TYPE_OF_VCLASS, VEHICLE_TYPES
 from predictor.samples.arrays import Samples, empty_samples, zero_arrays
 from predictor.samples.convert import history_features
-from predictor.samples.lanes import LanePoints, map_polylines
+from predictor.samples.lanes import LanePoints, map_polylines_around
 
 
 def samples_from_history(
@@ -104,14 +104,14 @@ def samples_from_history(
                         for c in vclass] + [0])  # fmt: skip
     origin = np.stack([x[tgt, -1], y[tgt, -1], states["heading"][tgt, -1]], axis=-1)
     agents, risk_in = history_features(padded, valid_h, type_of[rows], mass[rows], origin, task)
-    maps = [map_polylines(lanes, origin[e], task) for e in range(e_n)]
+    map_feats, map_valid = map_polylines_around(lanes, origin, task)
     arrays = zero_arrays(task, e_n)  # the future's arrays stay zero: it is unknown
     arrays["agents"][:, :n] = agents
     arrays["agents_valid"][:, :n] = valid_h
     arrays["risk"][:, :n] = risk_in
     arrays.update(
-        map=np.stack([m[0] for m in maps]),
-        map_valid=np.stack([m[1] for m in maps]),
+        map=map_feats,
+        map_valid=map_valid,
         event_id=np.arange(e_n, dtype=np.int64),
         group=np.full(e_n, collision_group(None), np.int64),
         origin=origin,

@@ -20,6 +20,7 @@ from predictor.samples import (
     load_samples,
     to_world_frame,
 )
+from predictor.samples.lanes import map_polylines, map_polylines_around, resample_lanes
 from tests.predictor.conftest import EVENTS_OF_RUN, Vehicle, make_dataset, synthetic_scene
 
 TASK = TaskConfig()
@@ -158,6 +159,22 @@ def test_map_polylines(samples: Samples) -> None:
     dist = np.where(samples.map_valid, np.hypot(samples.map[..., 0], samples.map[..., 1]), np.inf)
     nearest = dist.min(axis=2)[0, : count[0]]
     assert (np.diff(nearest) >= -1e-3).all()
+
+
+def test_the_map_of_several_origins_is_each_ones_alone(run_dir: Path) -> None:
+    # The loop takes every target's polylines in one call: each target's must be what it
+    # alone gets (an origin off the map among them, whose polylines are none).
+    lanes = resample_lanes(pq.read_table(run_dir / "lanes.parquet"), TASK.polyline_spacing)
+    rng = np.random.default_rng(0)
+    at = lanes.xy[rng.integers(0, len(lanes.xy), 6)] + rng.normal(0.0, 5.0, (6, 2))
+    origins = np.concatenate([at, rng.uniform(-np.pi, np.pi, (6, 1))], axis=1)
+    origins = np.concatenate([origins[:3], [[1e6, 1e6, 0.0]], origins[3:]])
+    feats, valid = map_polylines_around(lanes, origins, TASK)
+    assert valid[:3].any() and not valid[3].any()
+    for e, origin in enumerate(origins):
+        alone_feats, alone_valid = map_polylines(lanes, origin, TASK)
+        np.testing.assert_array_equal(feats[e], alone_feats)
+        np.testing.assert_array_equal(valid[e], alone_valid)
 
 
 def test_batch_trimming_keeps_everything(samples: Samples) -> None:
