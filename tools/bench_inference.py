@@ -12,11 +12,11 @@ Issue 19's targets: 4 targets in at most 5 ms and 8 in at most 8 ms (median, p95
 times the median). Samples are real: a short `cosim run` on `ring_merge` (or `--data`).
 The runtimes (`predictor.config.RUNTIMES`: ONNX Runtime and eager PyTorch) are timed side by
 side in one process, interleaved in rounds, CPU time of `predict` (the graph and NMS); and,
-separately, building the batch from the tables (`predictor.samples.samples_from_tables`) and
-one whole prediction step of the loop in each runtime; and the checkpoints' `predict` in the
+separately, building the batch from the tables (`predictor.samples.samples_from_tables`); and
+the checkpoints' `predict` and one whole prediction step of the loop, in each runtime, in the
 code before issue 19's speed work (`tools.bench_before.BEFORE`) beside this tree's, a worker
-process each. The process is pinned to one core (the workers inherit it) and torch and ONNX
-Runtime to one thread before anything is timed.
+process each (`tools.bench_worker`). The process is pinned to one core (the workers inherit
+it) and torch and ONNX Runtime to one thread before anything is timed.
 """
 
 from __future__ import annotations
@@ -43,13 +43,11 @@ import pyarrow.parquet as pq  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
-from cosim.online_prediction import PredictionLoop, choose_predictor  # noqa: E402
-from cosim.simulation import Frame  # noqa: E402
 from predictor.build import build_model  # noqa: E402
 from predictor.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint  # noqa: E402
 from predictor.config import DEFAULT_RUNTIME, RUNTIMES, TaskConfig, model_config  # noqa: E402
 from predictor.runtime import runtime_predictor  # noqa: E402
-from predictor.samples import STATE_COLUMNS, load_samples, samples_from_tables  # noqa: E402
+from predictor.samples import load_samples, samples_from_tables  # noqa: E402
 from tools.bench_before import BEFORE, ROOT, Worker, before_tree  # noqa: E402
 from tools.benchdoc import benchmark_parser, write_figures, write_section  # noqa: E402
 
@@ -128,77 +126,56 @@ def untrained(
     return f"untrained {name} ({label}, random weights)", name, model, config.task
 
 
-def loop_latency(run: Path, checkpoint: Path, repeat: int) -> list[tuple[int, str, float, float]]:
-    """(targets, runtime, median, p95) of one in-loop prediction step (ms), the runtimes in turn.
+Stats = dict[str, tuple[float, float]]
 
-    The histories are those of the event with the most vehicles on the road at its onset,
-    fed frame by frame as `cosim run` feeds them.
-    """
-    task = TaskConfig()
-    tracks = pq.read_table(run / "tracks.parquet", columns=[*STATE_COLUMNS, "event_id", "frame",
-                           "vehicle_id", "vclass"])  # fmt: skip
-    at_onset = tracks.filter(pc.equal(tracks["frame"], task.onset_frame))
-    counts = pc.value_counts(at_onset["event_id"]).to_pylist()
-    event = max(counts, key=lambda c: c["counts"])["values"]
-    mine = tracks.filter(pc.equal(tracks["event_id"], event))
-    cols = {c: mine[c].to_numpy(zero_copy_only=False) for c in mine.column_names}
-    lanes = pq.read_table(run / "lanes.parquet")
-    loops = {
-        r: PredictionLoop(choose_predictor(str(checkpoint), runtime=r), lanes) for r in RUNTIMES
-    }
-    for f in range(task.onset_frame + 1):
-        sel = cols["frame"] == f
-        ids = [str(v) for v in cols["vehicle_id"][sel]]
-        states = {k: cols[k][sel].astype(np.float64) for k in STATE_COLUMNS}
-        frame = Frame(step=f, time=f * 0.05, vehicle_id=ids, lane_id=[""] * len(ids),
-                      vclass=[str(c) for c in cols["vclass"][sel]], **states)  # fmt: skip
-        for loop in loops.values():
-            loop.push(frame)
-    now = [str(v) for v in cols["vehicle_id"][cols["frame"] == task.onset_frame]]
-    out = []
-    for b in BATCHES:
-        targets = now[:b]
-        fns: dict[str, Callable[[], object]] = {
-            r: (lambda t=targets, loop=loop: loop.predict(task.onset_frame, t))
-            for r, loop in loops.items()
-        }
-        for r, (median, p95) in side_by_side(fns, repeat).items():
-            out.append((len(targets), r, median, p95))
-    return out
+
+def _interleaved(workers: dict[str, Worker], op: str, repeat: int, **args: object) -> Stats:
+    """{code: (median, p95)} of `repeat` calls of `op` in each worker, in `ROUNDS` rounds."""
+    times: dict[str, list[float]] = {code: [] for code in workers}
+    for _ in range(ROUNDS):
+        for code, w in workers.items():
+            times[code] += w.call(op, calls=max(1, repeat // ROUNDS), **args)
+    stats = {}
+    for code, t in times.items():
+        t.sort()
+        stats[code] = (statistics.median(t), t[min(len(t) - 1, int(0.95 * len(t)))])
+    return stats
 
 
 def before_and_now(
-    checkpoints: list[Path], data: Path, folder: Path, repeat: int
-) -> list[tuple[str, int, str, dict[str, tuple[float, float]]]]:
-    """(checkpoint, targets, runtime, {code: (median, p95)}) of `predict` in two codes.
+    checkpoints: list[Path], data: Path, run: Path, folder: Path, repeat: int
+) -> tuple[list[tuple[str, int, str, Stats]], list[tuple[str, int, str, Stats]]]:
+    """`predict` and one in-loop prediction step, in two codes: (predict rows, loop rows).
 
-    The code of `tools.bench_before.BEFORE` and this tree's, each a worker process on this
-    core (`tools.bench_worker`), their calls interleaved in `ROUNDS` rounds.
+    Each row (checkpoint, targets, runtime, {code: (median, p95)}), the code of
+    `tools.bench_before.BEFORE` and this tree's, each a worker process on this core
+    (`tools.bench_worker`), their calls interleaved in `ROUNDS` rounds. The loop's step
+    (`PredictionLoop.predict`: the history buffers' arrays, `samples_from_history`,
+    `predict`, the world frame) runs on the histories of `run`'s busiest event at its onset.
     """
     trees = {"before": before_tree(BEFORE, folder), "now": ROOT}
-    out = []
+    calls, steps = [], []
     for path in checkpoints:
         workers = {code: Worker(tree, f"{code} code") for code, tree in trees.items()}
         try:
+            vehicles = []
             for w in workers.values():
                 w.call("predict_setup", checkpoint=str(path.resolve()), data=str(data),
                        batches=list(BATCHES), runtimes=list(RUNTIMES))  # fmt: skip
+                vehicles = w.call("loop_setup", checkpoint=str(path.resolve()), run=str(run),
+                                  runtimes=list(RUNTIMES))  # fmt: skip
             for b in BATCHES:
                 for r in RUNTIMES:
-                    times: dict[str, list[float]] = {code: [] for code in workers}
-                    for _ in range(ROUNDS):
-                        for code, w in workers.items():
-                            calls = max(1, repeat // ROUNDS)
-                            times[code] += w.call("predict", runtime=r, targets=b, calls=calls)
-                    stats = {}
-                    for code, t in times.items():
-                        t.sort()
-                        stats[code] = (statistics.median(t), t[min(len(t) - 1, int(0.95 * len(t)))])
-                    out.append((path.name, b, r, stats))
+                    stats = _interleaved(workers, "predict", repeat, runtime=r, targets=b)
+                    calls.append((path.name, b, r, stats))
+                    stats = _interleaved(
+                        workers, "loop", repeat // 2, runtime=r, targets=vehicles[:b]
+                    )
+                    steps.append((path.name, min(b, len(vehicles)), r, stats))
         finally:
             for w in workers.values():
                 w.close()
-    return out
+    return calls, steps
 
 
 def verdict(label: str, rows: list[tuple[str, str, int, int, str, float, float]]) -> list[str]:
@@ -266,12 +243,9 @@ def main() -> None:
                 lambda ev=ev, tr=tr: samples_from_tables(ev, tr, lanes, task), args.repeat // 10
             )
             build.append((b, median, p95))
-        in_loop = [
-            (path.name, *row)
-            for path in checkpoints
-            for row in loop_latency(run, path, args.repeat // 2)
-        ]
-        codes = before_and_now(checkpoints, Path(data).resolve(), Path(tmp) / "before", args.repeat)
+        codes, in_loop = before_and_now(
+            checkpoints, Path(data).resolve(), run.resolve(), Path(tmp) / "before", args.repeat
+        )
     load_after = os.getloadavg()[0]
 
     torch_ms = {(r[0], r[3]): r[5] for r in rows if r[4] == "torch"}
@@ -294,35 +268,26 @@ def main() -> None:
         "|---:|---:|---:|",
     ]
     lines += [f"| {b} | {median:.1f} | {p95:.1f} |" for b, median, p95 in build]
-    step_torch = {(n, b): m for n, b, r, m, _ in in_loop if r == "torch"}
     lines += [
         "",
-        "One prediction step in the loop (`cosim.online_prediction.PredictionLoop.predict`: the"
-        " history buffers' arrays, `samples_from_history`, `predict`, the world frame), the"
-        " targets in one neighbourhood (an event window at its onset), the runtimes side by side:",
+        f"Before and after issue 19's speed work, in main's code at {BEFORE} and in this tree, "
+        "each a worker process on the same core (`tools.bench_worker`), their calls "
+        f"interleaved in {ROUNDS} rounds: `predict` ({args.repeat} calls each), and one "
+        "prediction step in the loop (`cosim.online_prediction.PredictionLoop.predict`: the "
+        "history buffers' arrays, `samples_from_history`, `predict`, the world frame; "
+        f"{args.repeat // 2} calls each), the targets in one neighbourhood (an event window at "
+        "its onset):",
         "",
-        "| checkpoint | targets | runtime | step median (ms) | p95 (ms) | torch / this |",
-        "|---|---:|---|---:|---:|---:|",
+        "| checkpoint | call | targets | runtime | before median (ms) | p95 (ms) "
+        "| now median (ms) | p95 (ms) | before / now |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|",
     ]
-    lines += [
-        f"| {n} | {b} | {r} | {m:.1f} | {p:.1f} | {step_torch[(n, b)] / m:.2f}x |"
-        for n, b, r, m, p in in_loop
-    ]
-    lines += [
-        "",
-        f"Before and after issue 19's speed work: `predict` in main's code at {BEFORE} and in "
-        "this tree, each a worker process on the same core (`tools.bench_worker`), their calls"
-        f" interleaved in {ROUNDS} rounds, {args.repeat} calls each:",
-        "",
-        "| checkpoint | targets | runtime | before median (ms) | p95 (ms) | now median (ms) "
-        "| p95 (ms) | before / now |",
-        "|---|---:|---|---:|---:|---:|---:|---:|",
-    ]
-    lines += [
-        f"| {n} | {b} | {r} | {c['before'][0]:.1f} | {c['before'][1]:.1f} | {c['now'][0]:.1f} "
-        f"| {c['now'][1]:.1f} | {c['before'][0] / c['now'][0]:.2f}x |"
-        for n, b, r, c in codes
-    ]
+    for what, rows_of in (("predict", codes), ("loop step", in_loop)):
+        lines += [
+            f"| {n} | {what} | {b} | {r} | {c['before'][0]:.1f} | {c['before'][1]:.1f} "
+            f"| {c['now'][0]:.1f} | {c['now'][1]:.1f} | {c['before'][0] / c['now'][0]:.2f}x |"
+            for n, b, r, c in rows_of
+        ]
     first = models[0][0]
     verdicts = verdict(first, [r for r in rows if r[0] == first])
     body = (

@@ -64,6 +64,52 @@ def predict(runtime: str, targets: int, calls: int) -> list[float]:
     return _times(lambda: predictor.predict(batch), calls)
 
 
+def loop_setup(checkpoint: str, run: str, runtimes: list[str]) -> list[str]:
+    """A `PredictionLoop` per runtime, fed the frames of `run`'s busiest event up to its onset.
+
+    The event with the most vehicles on the road at its onset, frame by frame as `cosim run`
+    feeds them. Returns the vehicles on the road at the onset (the targets to ask for).
+    """
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    from cosim.online_prediction import PredictionLoop, choose_predictor
+    from cosim.simulation import Frame
+    from predictor.config import TaskConfig
+    from predictor.samples import STATE_COLUMNS
+
+    task = TaskConfig()
+    columns = [*STATE_COLUMNS, "event_id", "frame", "vehicle_id", "vclass"]
+    tracks = pq.read_table(Path(run) / "tracks.parquet", columns=columns)
+    at_onset = tracks.filter(pc.equal(tracks["frame"], task.onset_frame))
+    counts = pc.value_counts(at_onset["event_id"]).to_pylist()
+    event = max(counts, key=lambda c: c["counts"])["values"]
+    mine = tracks.filter(pc.equal(tracks["event_id"], event))
+    cols = {c: mine[c].to_numpy(zero_copy_only=False) for c in mine.column_names}
+    lanes = pq.read_table(Path(run) / "lanes.parquet")
+    loops = {r: PredictionLoop(choose_predictor(checkpoint, runtime=r), lanes) for r in runtimes}
+    for f in range(task.onset_frame + 1):
+        sel = cols["frame"] == f
+        ids = [str(v) for v in cols["vehicle_id"][sel]]
+        states = {k: cols[k][sel].astype(np.float64) for k in STATE_COLUMNS}
+        frame = Frame(step=f, time=f * 0.05, vehicle_id=ids, lane_id=[""] * len(ids),
+                      vclass=[str(c) for c in cols["vclass"][sel]], **states)  # fmt: skip
+        for loop in loops.values():
+            loop.push(frame)
+    STATE["loops"], STATE["onset"] = loops, task.onset_frame
+    now = [str(v) for v in cols["vehicle_id"][cols["frame"] == task.onset_frame]]
+    for loop in loops.values():
+        for _ in range(3):
+            loop.predict(task.onset_frame, now[:4])
+    return now
+
+
+def loop(runtime: str, targets: list[str], calls: int) -> list[float]:
+    """The CPU times of `calls` prediction steps of the loop (`PredictionLoop.predict`)."""
+    prediction_loop, onset = STATE["loops"][runtime], STATE["onset"]
+    return _times(lambda: prediction_loop.predict(onset, targets), calls)
+
+
 def _step_of(model: nn.Module) -> tuple[torch.optim.Optimizer, Callable[[Any], object]]:
     """The optimizer and the training step of this tree's `predictor.train`.
 
@@ -153,6 +199,8 @@ def train(setup: str, calls: int) -> dict[str, list[Any]]:
 OPS: dict[str, Callable[..., Any]] = {
     "predict_setup": predict_setup,
     "predict": predict,
+    "loop_setup": loop_setup,
+    "loop": loop,
     "train_setup": train_setup,
     "train": train,
 }
