@@ -54,6 +54,10 @@ WARNING_DT = 0.1
 """Seconds between two warning steps."""
 MAX_TTC_SCORE = 100.0
 """The TTC score (1/s) of a target whose gap is already gone (TTC 0)."""
+SCORE_TOLERANCE = 1e-6
+"""A score this close under the threshold reaches it: P is a sum of float32 probabilities,
+which lands within 1e-7 either side of 1 when every mode touches (the shipped rule is P >= 1),
+and which side depended on the runtime and the batching."""
 
 
 @dataclass(frozen=True)
@@ -79,12 +83,13 @@ class WarningRule:
     def active(self, scores: Any) -> np.ndarray:
         """Where the warning is raised, `(..., S)` bool, over the last axis of `scores` `(..., S)`.
 
-        Step s is raised if the scores of steps s - n + 1 .. s are all >= the threshold; NaN
+        Step s is raised if the scores of steps s - n + 1 .. s are all >= the threshold (within
+        `SCORE_TOLERANCE`); NaN
         (no score: a step not predicted) breaks a run.
         """
         s = np.asarray(scores, np.float64)
         with np.errstate(invalid="ignore"):
-            hit = s >= self.threshold
+            hit = s >= self.threshold - SCORE_TOLERANCE
         n = int(self.consecutive)
         if n == 1:
             return hit
@@ -102,7 +107,7 @@ class WarningState:
 
     def update(self, target: str, score: float) -> bool:
         """Count one warning step of `target`; whether its warning is raised now."""
-        hit = math.isfinite(score) and score >= self.rule.threshold
+        hit = math.isfinite(score) and score >= self.rule.threshold - SCORE_TOLERANCE
         run = self._run.get(target, 0) + 1 if hit else 0
         self._run[target] = run
         return run >= self.rule.consecutive

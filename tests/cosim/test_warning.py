@@ -57,6 +57,12 @@ def test_a_warning_needs_n_steps_in_a_row_at_the_threshold() -> None:
     assert [state.update("t", float(x)) for x in p] == expected
     with pytest.raises(ValueError, match="consecutive"):
         WarningRule(0.5, 0)
+    # Every mode touching sums to 1 in float32 give or take a rounding: that reaches P >= 1.
+    probs = np.array([0.1, 0.2, 0.3, 0.15, 0.15, 0.1], np.float32)
+    below = float(np.float32(1.0) - np.float32(6e-8))
+    assert below < 1.0 and float(probs.sum()) > 1.0 - 1e-6
+    assert WarningRule(1.0, 1).active([below, 0.999]).tolist() == [True, False]
+    assert WarningState(WarningRule(1.0, 1)).update("t", below)
 
 
 def test_ttc_is_gap_over_closing_speed_to_the_car_ahead_in_the_lane(road: RoadMap) -> None:
