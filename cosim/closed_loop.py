@@ -383,7 +383,9 @@ class ClosedLoopDriver(EvasiveDriver):
         return want, self.profile.brake_jerk, RELEASE_JERK
 
 
-def hand_back(api: Any, vehicle_id: str, lane_id: str, route: list[str], speed: float) -> bool:
+def hand_back(
+    api: Any, vehicle_id: str, lane_id: str, route: list[str], speed: float, sumo_speed: float
+) -> bool:
     """Give a target back to SUMO's car-following and lane changing, if SUMO can take it.
 
     SUMO goes on from where `moveToXY` put it, at the `speed` (m/s) `move_to` set: nothing
@@ -393,7 +395,9 @@ def hand_back(api: Any, vehicle_id: str, lane_id: str, route: list[str], speed: 
     would drive it to the end of the one edge `moveToXY` mapped it to), nor
     while SUMO's own model would brake harder than `HANDBACK_DECEL` at once (its gaps, to the
     leader and sideways in the sublane model, are not the driver's: it would make up the
-    difference with a hard brake), its leader's gap as it is now included.
+    difference with a hard brake), its leader's gap as it is now included. `sumo_speed` is
+    SUMO's speed without TraCI (m/s) as the runner read it this step
+    (`ClosedLoopDriver.sumo_speed`).
     """
     edge = lane_id.rsplit("_", 1)[0] if lane_id else ""
     if not edge:
@@ -412,7 +416,7 @@ def hand_back(api: Any, vehicle_id: str, lane_id: str, route: list[str], speed: 
     # hand-back that passed the first alone was an emergency brake of up to 9.4 m/s^2 in 23
     # of 307 hand-backs.
     slowest = speed - HANDBACK_DECEL * STEP_LENGTH - 1e-6
-    if api.vehicle.getSpeedWithoutTraCI(vehicle_id) < slowest:
+    if sumo_speed < slowest:
         return False
     leader = api.vehicle.getLeader(vehicle_id, LEADER_LOOKAHEAD)
     if leader and leader[0]:

@@ -174,7 +174,8 @@ RISK_LAYOUT = FieldLayout(
     (*RISK_CHANNELS.fields, "time"),
     {"p": 1.0, "cost": 1.0, "risk": 1.0, "time": 1.0},
 )
-"""Per agent and history step: the risk channels and the step's time (s relative to onset)."""
+"""Per agent and history step: the risk channels and the step's time (s relative to the
+prediction time t0, as the agents' `time`)."""
 
 MAP_LAYOUT = FieldLayout(
     "map features",

@@ -96,7 +96,9 @@ class Clearing(Part):
             if vid in in_use or vid in self.wrecks or vid in self.sim.removed:
                 continue
             held = self._held(vid)
-            if held == "light" or (held == "green" and vid not in self.seen_at_green):
+            if held in ("stop", "leader"):
+                halting[vid] = frame.time  # its wait starts again
+            elif held == "light" or (held == "green" and vid not in self.seen_at_green):
                 # Looked at again soon: a light's cycle (120 s on urban_intersection) would
                 # otherwise keep every look at a red phase. At green it may have waited for
                 # this green: it gets `GREEN_GRACE` s to move off.
@@ -105,8 +107,6 @@ class Clearing(Part):
                 else:
                     self.seen_at_green.discard(vid)
                 halting[vid] = frame.time - JAM_TIMEOUT + GREEN_GRACE
-            elif held and held != "green":
-                halting[vid] = frame.time  # its wait starts again
             else:
                 stuck.append(vid)
         for vid in stuck:  # decided before any removal: the next in the queue is not stuck

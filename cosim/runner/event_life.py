@@ -138,7 +138,7 @@ class EventLife(Part):
             )
             ready = driver.ready_to_hand_back and ev.collision_time is None
             args = (ev.target_id, frame.lane_id[ti], ev.target_route, driver.state.speed)
-            if ready and hand_back(self.api, *args):
+            if ready and hand_back(self.api, *args, driver.sumo_speed):
                 ev.recovered_time = round(t, 10)
         if frame.step - ev.onset_step == WINDOW_AFTER - 1:
             self.notify("finish", ev, frame)
