@@ -37,6 +37,13 @@ def main() -> None:
     history = [h["train"]["total"] for h in result.history]
     report = {"steps": steps, "history": history, "best_epoch": result.best_epoch}
     (out / f"curve.rank{rank}.json").write_text(json.dumps(report))
+    # The job is done: leave without the interpreter's teardown. Once (2026-12-18, a loaded
+    # machine, 1 of 4 runs) rank 1 aborted there ("terminate called without an active
+    # exception", gloo's threads) after both ranks had written their results and
+    # `train` had destroyed the process group; the test is about the training.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":
