@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from predictor.baselines import PHYSICS_MODELS
+from predictor.train import patience_spent
 
 
 @dataclass(frozen=True)
@@ -63,11 +64,15 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment("lstm", "lstm", "LSTM"),
     Experiment("gru", "gru", "GRU"),
     Experiment("mtr", "mtr", "MTR"),
+    # MTR with as many endpoint queries as the risk-aware models' 16 endpoints (their 48
+    # queries are 16 x 3 risk levels): Table V compares components at equal spread.
+    Experiment("mtr16", "mtr", "MTR-16", {"n_end": 16}),
     Experiment("risk_aware", "risk_aware", "Ours-3rq"),
     Experiment("risk_aware_4rq", "risk_aware_4rq", "Ours-4rq"),
-    # Table V: MTR (64 endpoint queries), + RSE, + ERQ (16 endpoints x 3 risk levels), + APR
-    # (= Ours-3rq; the paper's last row is its Ours-4rq).
-    Experiment("mtr_rse", "mtr", "MTR + RSE", {"rse": True}),
+    # Table V: MTR-16, + RSE, + ERQ (the same 16 endpoints x 3 risk levels), + APR (= Ours-3rq;
+    # the paper's last row is its Ours-4rq). 16 endpoints throughout: with scores that carry
+    # little information, more endpoint queries alone lower minADE.
+    Experiment("mtr_rse", "mtr", "MTR-16 + RSE", {"rse": True, "n_end": 16}),
     Experiment("mtr_rse_erq", "risk_aware", "MTR + RSE + ERQ", {"apr": False}),
     # Table VI: the paper gives the levels of N_risk = 3 and 4 only; these are ours, from
     # 300 to 999 like theirs.
@@ -82,18 +87,23 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     # a difference between two rows above has to be before it says anything.
     Experiment("risk_aware_seed1", "risk_aware", "Ours-3rq, seed + 1", seed_offset=1),
     Experiment("mtr_seed1", "mtr", "MTR, seed + 1", seed_offset=1),
+    Experiment("gru_seed1", "gru", "GRU, seed + 1", seed_offset=1),
 )
 BY_NAME = {e.name: e for e in EXPERIMENTS}
-MAIN = ("cv", "ca", "lstm", "gru", "mtr", "risk_aware", "risk_aware_4rq")
+MAIN = ("cv", "ca", "lstm", "gru", "mtr", "mtr16", "risk_aware", "risk_aware_4rq")
 """The models of Tables III and IV, also evaluated on the held-out network."""
-SEED_PAIRS = (("risk_aware", "risk_aware_seed1"), ("mtr", "mtr_seed1"))
+SEED_PAIRS = (
+    ("risk_aware", "risk_aware_seed1"),
+    ("mtr", "mtr_seed1"),
+    ("gru", "gru_seed1"),
+)
 """(first, second) trainings of one recipe with two seeds."""
 
 TABLE_ROWS: Mapping[str, tuple[str, list[tuple[str, str]]]] = {
     "v": (
         "Components",
         [
-            ("MTR", "mtr"),
+            ("MTR-16", "mtr16"),
             ("+ RSE", "mtr_rse"),
             ("+ RSE + ERQ", "mtr_rse_erq"),
             ("+ RSE + ERQ + APR", "risk_aware"),
@@ -128,6 +138,7 @@ class Settings:
     batch_size: int
     seed: int
     before_onset: str
+    patience: int
     cache: Path | None
     holdout_data: Path | None
     holdout_split: str
@@ -152,13 +163,17 @@ def train_dir(s: Settings, e: Experiment) -> Path:
     return s.checkpoints.get(e.name, s.out / "train" / e.name)
 
 
-def training_done(folder: Path, epochs: int) -> bool:
-    """A training folder whose `last.json` reached `epochs` epochs."""
+def training_done(folder: Path, epochs: int, patience: int = 0) -> bool:
+    """A finished training: its `last.json` reached `epochs`, or the patience rule stopped it.
+
+    The rule is `predictor.train.patience_spent`: `patience` epochs past the best one.
+    """
     last = folder / "last.json"
     if not (last.is_file() and (folder / "best.json").is_file()):
         return False
     meta = json.loads(last.read_text()).get("meta", {})
-    return int(meta.get("epoch", -1)) + 1 >= epochs
+    epoch = int(meta.get("epoch", -1))
+    return epoch + 1 >= epochs or patience_spent(patience, epoch, int(meta.get("best_epoch", -1)))
 
 
 def train_command(s: Settings, e: Experiment) -> list[str]:
@@ -170,6 +185,8 @@ def train_command(s: Settings, e: Experiment) -> list[str]:
     ]  # fmt: skip
     if s.before_onset:
         args += ["--before-onset", s.before_onset]
+    if s.patience:
+        args += ["--patience", str(s.patience)]
     for key, value in e.overrides.items():
         args += ["--set", f"{key}={json.dumps(value, separators=(',', ':'))}"]
     return cosim(*args)
@@ -226,7 +243,7 @@ def run(s: Settings, names: Sequence[str]) -> None:
             folder = train_dir(s, e)
             if name in s.checkpoints:
                 print(f"{name}: using {folder}", flush=True)
-            elif training_done(folder, s.epochs):
+            elif training_done(folder, s.epochs, s.patience):
                 print(f"{name}: trained ({folder})", flush=True)
             else:
                 execute(train_command(s, e), log)
@@ -256,6 +273,11 @@ def main() -> None:
     go.add_argument(
         "--before-onset", default="20,40",
         help="cosim train --before-onset: extra training samples 1 and 2 s before the onset",
+    )  # fmt: skip
+    go.add_argument(
+        "--patience", type=int, default=0,
+        help="cosim train --patience: stop once validation minFDE has not improved for this "
+        "many epochs (--epochs is then the most)",
     )  # fmt: skip
     go.add_argument("--cache", type=Path, help="sample cache (default: beside the data)")
     go.add_argument("--only", help="comma-separated experiment names (default: all)")
@@ -296,7 +318,8 @@ def main() -> None:
         checkpoints[name] = Path(folder)
     s = Settings(
         args.data, args.out, args.config, args.epochs, args.lr, args.batch_size, args.seed,
-        args.before_onset, args.cache, args.holdout_data, args.holdout_split, checkpoints,
+        args.before_onset, args.patience, args.cache, args.holdout_data, args.holdout_split,
+        checkpoints,
     )  # fmt: skip
     if args.dry_run:
         for name in names:

@@ -269,7 +269,7 @@ def test_the_seed_spread_is_read_from_the_second_training(
     from tools.experiments_report import report
 
     # The second seed is the same recipe with --seed + 1, in its own folder.
-    s = Settings(Path("d"), tmp_path, "small", 8, 1e-3, 32, 5, "", None, None, "holdout", {})
+    s = Settings(Path("d"), tmp_path, "small", 8, 1e-3, 32, 5, "", 0, None, None, "holdout", {})
     command = train_command(s, BY_NAME["risk_aware_seed1"])
     assert command[command.index("--seed") + 1] == "6"
     assert command[command.index("--model") + 1] == "risk_aware"
