@@ -187,6 +187,8 @@ def train_command(s: Settings, e: Experiment) -> list[str]:
         args += ["--before-onset", s.before_onset]
     if s.patience:
         args += ["--patience", str(s.patience)]
+    if s.cache is not None:
+        args += ["--cache", str(s.cache)]
     for key, value in e.overrides.items():
         args += ["--set", f"{key}={json.dumps(value, separators=(',', ':'))}"]
     return cosim(*args)
