@@ -50,6 +50,7 @@ from predictor.metrics import scored_steps
 from predictor.model_sources import ModelSource, common_task, plain_nms_variant
 from predictor.safety import (
     ModeOutcomes,
+    drivability,
     ground_truth_risk,
     mode_outcomes,
     tailored_metrics,
@@ -82,6 +83,8 @@ class ModelResult:
             collision samples up to their contact.
         classical_full: the same over the full future for every sample.
         tailored: `{group or "all": tailored_metrics(...)}`.
+        drivability: `{"top6": ..., "most_probable": ...}` of `predictor.safety.drivability`:
+            the lateral acceleration the kept modes need, against friction.
     """
 
     source: ModelSource
@@ -93,6 +96,7 @@ class ModelResult:
     classical: Mapping[str, Mapping[str, Mapping[str, float]]]
     classical_full: Mapping[str, Mapping[str, Mapping[str, float]]]
     tailored: Mapping[str, Mapping[str, float]]
+    drivability: Mapping[str, Mapping[str, float]]
 
 
 @dataclass(frozen=True)
@@ -113,6 +117,7 @@ class Evaluation:
             entry["classical"] = r.classical
             entry["classical_full"] = r.classical_full
             entry["tailored"] = r.tailored
+            entry["drivability"] = r.drivability
             if r.source.risk_levels:
                 overall = r.tailored["all"]
                 entry["risk_queries"] = [
@@ -135,6 +140,9 @@ class Evaluation:
                 "samples": len(self.samples),
                 "groups": self.samples.group_counts(),
                 "task": asdict(self.task),
+                # The recorded futures read as the modes are (up to a collision's contact):
+                # what a drivable path reads.
+                "drivability": recorded_drivability(self.samples, self.task),
             },
             "k": TOP_K,
             "models": models,
@@ -207,9 +215,25 @@ def evaluate_model(
             source.risk_levels,
             None if head is None else head[sel],
         )
+    paths = {
+        "top6": drivability(traj, task.future_times),
+        "most_probable": drivability(traj[:, 0], task.future_times),
+    }
     return ModelResult(
-        source, traj, prob, query, head, outcomes, classical, classical_full, tailored
+        source, traj, prob, query, head, outcomes, classical, classical_full, tailored, paths
     )
+
+
+def recorded_drivability(samples: Samples, task: TaskConfig) -> dict[str, float]:
+    """`predictor.safety.drivability` of the targets' recorded futures.
+
+    Over the steps the main table scores: a collision sample's up to its contact.
+    """
+    gt = samples.future[:, 0][..., FUTURE_LAYOUT.indices("x", "y")].astype(np.float64)
+    scored = scored_steps(
+        samples.future_valid[:, 0], samples.group, samples.collision_time, task.future_times
+    )
+    return drivability(gt, task.future_times, scored)
 
 
 def evaluate_models(

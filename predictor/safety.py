@@ -40,6 +40,9 @@ _STILL = 1.0e-3
 """A tangent shorter than this (m) keeps the previous heading."""
 LATERAL_ACCEL_MAX = 8.0
 """The largest |yaw rate x speed| (m/s^2, about 0.8 g) read from a predicted path."""
+FRICTION_ACCEL = 8.8
+"""mu g (m/s^2) of a dry road, mu = 0.9: the drivability bound of a predicted path, the
+friction limit of the simulated drivers (`cosim.drivers.VehicleLimits.mu`)."""
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,82 @@ def path_states(
     turn = (heading - previous + np.pi) % (2.0 * np.pi) - np.pi
     bound = LATERAL_ACCEL_MAX / np.maximum(speed, 1.0)
     return heading, speed, np.clip(turn / np.diff(t), -bound, bound)
+
+
+def chord_kinematics(trajectories: ArrayLike, times: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Speed and yaw rate a car needs to drive paths as drawn, step by step.
+
+    Each step's chord (from the previous position; the origin at t = 0 before the first) has
+    a heading; a chord shorter than 1 mm keeps the previous one (0, the t0 heading, before
+    any). Speed: the chord's length over its time; yaw rate: the turn from the previous
+    chord over that time. Unlike `path_states`, nothing is smoothed or bounded: a path that
+    zigzags by centimetres from step to step needs that zigzag steered.
+
+    Args:
+        trajectories: `(..., Tf, 2)` positions (m) at `times`, agent frame (origin at t0,
+            heading +x).
+        times: `(Tf,)` seconds after t0 (> 0, increasing).
+
+    Returns:
+        speed (m/s) and |yaw rate| (rad/s), each `(..., Tf)`.
+    """
+    xy = np.asarray(trajectories, dtype=np.float64)
+    t = np.concatenate([[0.0], np.asarray(times, dtype=np.float64)])
+    pts = np.concatenate([np.zeros((*xy.shape[:-2], 1, 2)), xy], axis=-2)
+    chord = np.diff(pts, axis=-2)  # (..., Tf, 2)
+    length = np.hypot(chord[..., 0], chord[..., 1])
+    raw = np.arctan2(chord[..., 1], chord[..., 0])
+    index = np.maximum.accumulate(np.where(length > _STILL, np.arange(xy.shape[-2]), -1), axis=-1)
+    heading = np.where(index >= 0, np.take_along_axis(raw, np.maximum(index, 0), axis=-1), 0.0)
+    previous = np.concatenate([np.zeros((*heading.shape[:-1], 1)), heading[..., :-1]], axis=-1)
+    turn = np.abs((heading - previous + np.pi) % (2.0 * np.pi) - np.pi)
+    dt = np.diff(t)
+    return length / dt, turn / dt
+
+
+def lateral_acceleration(trajectories: ArrayLike, times: ArrayLike) -> FloatArray:
+    """`(..., Tf)` |speed x yaw rate| (m/s^2) of `chord_kinematics`: what each step needs."""
+    speed, yaw_rate = chord_kinematics(trajectories, times)
+    out: FloatArray = speed * yaw_rate
+    return out
+
+
+def drivability(
+    trajectories: ArrayLike, times: ArrayLike, valid: ArrayLike | None = None
+) -> dict[str, float]:
+    """How drivable paths are: the lateral acceleration they need against friction.
+
+    Read by `chord_kinematics`: the path as drawn, step by step.
+
+    Args:
+        trajectories: `(E, K, Tf, 2)` modes (or `(E, Tf, 2)` recorded paths), agent frame.
+        times: `(Tf,)` seconds after t0.
+        valid: `(E, Tf)` steps to count (recorded paths end where the target left); None:
+            all.
+
+    Returns:
+        `within_friction`: the share of counted steps needing at most `FRICTION_ACCEL`;
+        `lat_accel_median`, `lat_accel_p95` (m/s^2) and `yaw_rate_median` (rad/s) over them;
+        `steps`: how many.
+    """
+    speed, yaw = chord_kinematics(trajectories, times)
+    accel = speed * yaw
+    mask = np.ones(accel.shape, np.bool_)
+    if valid is not None:
+        v = np.asarray(valid, np.bool_)
+        mask = np.broadcast_to(v if accel.ndim == 2 else v[:, None, :], accel.shape)
+    a, w = accel[mask], yaw[mask]
+    if a.size == 0:
+        nan = float("nan")
+        return dict(within_friction=nan, lat_accel_median=nan, lat_accel_p95=nan,
+                    yaw_rate_median=nan, steps=0.0)  # fmt: skip
+    return {
+        "within_friction": float(np.mean(a <= FRICTION_ACCEL)),
+        "lat_accel_median": float(np.median(a)),
+        "lat_accel_p95": float(np.percentile(a, 95)),
+        "yaw_rate_median": float(np.median(w)),
+        "steps": float(a.size),
+    }
 
 
 def _mode_states(

@@ -137,6 +137,47 @@ def nms_section(doc: Mapping[str, Any]) -> str:
     )
 
 
+DRIVABLE_SHARE = 0.95
+"""Issue 17's target: the kept modes within friction at this share of their steps or more."""
+
+
+def drivability_section(doc: Mapping[str, Any], names: Sequence[str]) -> str:
+    """The lateral acceleration the kept modes need (`predictor.safety.drivability`)."""
+    caption = "Drivable modes: the lateral acceleration read from each path"
+    rows = [(title, doc["models"][label].get("drivability")) for title, label in titled(doc, names)]
+    rows = [(title, d) for title, d in rows if d]
+    if not rows:
+        return f"### {caption}\n\nNot run yet (metrics.json without `drivability`).\n"
+    lines = [
+        "| Method | within 8.8 m/s^2, top 6 | within, most probable | median (m/s^2) | "
+        "p95 (m/s^2) | median yaw rate (rad/s) | target |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    recorded = doc["data"].get("drivability")
+    if recorded:
+        lines.append(
+            f"| recorded futures | {recorded['within_friction']:.1%} | | "
+            f"{recorded['lat_accel_median']:.2f} | {recorded['lat_accel_p95']:.2f} | "
+            f"{recorded['yaw_rate_median']:.3f} | |"
+        )
+    for title, d in rows:
+        top, first = d["top6"], d["most_probable"]
+        met = "met" if top["within_friction"] >= DRIVABLE_SHARE else (
+            f"missed by {DRIVABLE_SHARE - top['within_friction']:.1%}")  # fmt: skip
+        lines.append(
+            f"| {title} | {top['within_friction']:.1%} | {first['within_friction']:.1%} | "
+            f"{top['lat_accel_median']:.2f} | {top['lat_accel_p95']:.2f} | "
+            f"{top['yaw_rate_median']:.3f} | {met} |"
+        )
+    return (
+        f"### {caption}\n\nThe lateral acceleration (speed x yaw rate) at every future step of the 6 kept modes, the "
+        "heading from each step's central difference as the tailored metrics read it "
+        "(`predictor.safety.drivability`), against mu g = 8.8 m/s^2; the target: at least "
+        f"{DRIVABLE_SHARE:.0%} of steps within it. The recorded futures are read the same way "
+        "(up to a collision's contact).\n\n" + "\n".join(lines) + "\n"
+    )
+
+
 def dataset_section(data: Path) -> str:
     """Nets, events per split, seed and the command that regenerates the dataset."""
     manifest = data / "manifest.json"
@@ -283,6 +324,7 @@ def report(out: Path, path: Path, data: Path | None, command: str) -> str:
         )
     )
     parts.append(nms_section(doc))
+    parts.append(drivability_section(doc, [*MAIN, *(n for n in BY_NAME if n not in MAIN)]))
     # Which risk query the top-6 modes come from, for every N_risk of Table VI.
     names = [label for _, label in TABLE_ROWS["vi"][1]]
     counts = risk_query_table(doc, names, groups=("Modes",))

@@ -256,6 +256,12 @@ def test_the_results_report_is_generated_from_the_metrics_files(
     assert "Not run yet." in text  # Table VII: no weights trained
     assert "### Two seeds of one recipe\n\nNot run yet." in text
     assert "held-out network" in text and "Not run" in text
+    # Drivability: the recorded futures and each model's kept modes, read from metrics.json.
+    paths = text.split("### Drivable modes")[1].split("##")[0]
+    recorded = doc["data"]["drivability"]
+    assert f"| recorded futures | {recorded['within_friction']:.1%} |" in paths
+    top = ours["drivability"]["top6"]
+    assert f"| Ours-3rq | {top['within_friction']:.1%} |" in paths and "| CV | 100.0% |" in paths
     # The hand-written reading survives a regeneration; the tables follow the metrics.
     page.write_text(text.replace("Not written yet.", "Ours wins, narrowly."))
     again = report(tmp_path / "exp", page, None, "python -m tools.experiments report")

@@ -8,7 +8,10 @@ from predictor.config import TaskConfig
 from predictor.inference import evaluate_safety, predict_samples
 from predictor.model import RiskAwarePredictor
 from predictor.safety import (
+    FRICTION_ACCEL,
+    drivability,
     ground_truth_risk,
+    lateral_acceleration,
     mode_outcomes,
     path_states,
     roc_auc,
@@ -49,6 +52,32 @@ def test_path_states() -> None:
     heading, speed, yaw = path_states(zigzag, T)
     assert np.abs(heading).max() < 0.05 and np.abs(yaw).max() <= 8.0 / 19.0
     np.testing.assert_allclose(speed[1:-1], 20.0, rtol=1e-3)
+
+
+def test_drivability() -> None:
+    straight = np.stack([20.0 * T, np.zeros_like(T)], axis=-1)
+    # A circle of radius 50 m at 10 m/s needs 2 m/s^2; at 25 m/s, 12.5: beyond friction.
+    slow = 50.0 * np.stack([np.sin(0.2 * T), 1.0 - np.cos(0.2 * T)], axis=-1)
+    fast = 50.0 * np.stack([np.sin(0.5 * T), 1.0 - np.cos(0.5 * T)], axis=-1)
+    np.testing.assert_allclose(lateral_acceleration(slow, T)[2:-1], 2.0, rtol=1e-2)
+    np.testing.assert_allclose(lateral_acceleration(fast, T)[2:-1], 12.5, rtol=1e-2)
+    # A zigzag of +-1 m at 20 m/s: unbounded here, where the tailored metrics bound it.
+    zigzag = straight + np.stack([np.zeros_like(T), (-1.0) ** np.arange(len(T))], -1)
+    assert np.median(lateral_acceleration(zigzag, T)) > 100.0
+    modes = np.stack([np.stack([straight, slow]), np.stack([fast, zigzag])])  # (2, 2, Tf, 2)
+    d = drivability(modes, T)
+    assert d["steps"] == 4 * len(T)
+    # straight and slow within (one step of slow's start is a jump from heading 0); fast and
+    # zigzag beyond at almost every step.
+    assert 0.45 < d["within_friction"] < 0.55
+    assert d["lat_accel_p95"] > FRICTION_ACCEL
+    # `valid` counts only the steps given: the first sample's.
+    valid = np.zeros((2, len(T)), np.bool_)
+    valid[0] = True
+    assert drivability(modes, T, valid)["within_friction"] > 0.95
+    recorded = drivability(np.stack([straight, fast]), T, valid)
+    assert recorded["within_friction"] == 1.0 and recorded["steps"] == len(T)
+    assert drivability(modes, T, np.zeros((2, len(T)), np.bool_))["steps"] == 0
 
 
 def test_roc_auc() -> None:
