@@ -21,7 +21,7 @@ from predictor.config import ModelConfig, TaskConfig
 from predictor.features import AGENT_LAYOUT
 from predictor.layers import mlp
 from predictor.losses import LossTerms, winner_takes_all_loss
-from predictor.prediction import Prediction, inference
+from predictor.prediction import Prediction, inference, smooth_paths
 from predictor.samples import Batch
 
 PHYSICS_MODELS = ("cv", "ca")
@@ -118,7 +118,8 @@ class RecurrentPredictor(nn.Module):
         probs = output.logits.softmax(dim=-1)
         order = probs.argsort(dim=1, descending=True)
         rows = torch.arange(order.shape[0], device=order.device)[:, None]
-        return Prediction(output.trajectories[rows, order], probs[rows, order])
+        paths = smooth_paths(output.trajectories[rows, order], self.config.path_smoothing)
+        return Prediction(paths, probs[rows, order])
 
     def predict(self, batch: Batch) -> Prediction:
         """Predict every target of the batch (eval mode, no gradients)."""

@@ -26,6 +26,15 @@ import numpy as np
 from predictor._types import FloatArray, IntArray
 from predictor.contract.window import ONSET_FRAME, RECORD_HZ, WINDOW
 
+PATH_SMOOTHING = 3.0
+"""lambda of the third-difference smoother of the learned models' kept modes
+(`predictor.prediction.smooth_paths`). The decoders regress every future position on its own
+and their modes zigzag by about 10 cm from step to step, which reads as 10 m/s^2 of lateral
+acceleration at 20 m/s: half the steps beyond friction. With lambda = 3 a period-two zigzag
+keeps 1/193 of its size while a recorded future moves 3 mm on average (13 cm at most);
+minADE and minFDE changed by under 0.3 % (measured on session 8's ds4600 evaluation,
+docs/evaluation.md, not on a test split reported since)."""
+
 RISK_LEVELS_3: tuple[float, ...] = (300.0, 600.0, 999.0)
 """The paper's three risk intention queries (raw 0..999 risk scale)."""
 RISK_LEVELS_4: tuple[float, ...] = (300.0, 500.0, 650.0, 999.0)
@@ -151,6 +160,9 @@ class ModelConfig:
             intention point. Checkpoints from before the field ran without it.
         n_modes: modes kept after NMS at inference.
         nms_distance: endpoint distance (m) under which NMS suppresses a mode.
+        path_smoothing: lambda of the smoother the kept modes' positions pass through at
+            inference (`predictor.prediction.smooth_paths`; 0: none). A decoding step like
+            NMS, nothing learned: checkpoints from before the field are decoded with it too.
         risk_loss_weight: weight of L_risk in the total loss.
         dense_loss_weight: weight of L_dense in the total loss.
         velocity_loss_weight: weight of the velocity L1 inside the regression losses.
@@ -176,6 +188,7 @@ class ModelConfig:
     query_centre_update: bool = True
     n_modes: int = 6
     nms_distance: float = 2.5
+    path_smoothing: float = PATH_SMOOTHING
     risk_loss_weight: float = 0.3
     dense_loss_weight: float = 1.0
     velocity_loss_weight: float = 0.2
@@ -200,6 +213,11 @@ class ModelConfig:
                 raise ValueError(
                     f"ModelConfig.{name} must lie in [0, 1), got {getattr(self, name)}"
                 )
+        if not (math.isfinite(self.path_smoothing) and self.path_smoothing >= 0):
+            raise ValueError(
+                f"ModelConfig.path_smoothing must be a finite number >= 0, got "
+                f"{self.path_smoothing}"
+            )
         if self.erq and not self.risk_levels:
             raise ValueError("ModelConfig: erq needs at least one risk level")
         if any(not 0.0 <= v <= 999.0 for v in self.risk_levels):
@@ -244,9 +262,11 @@ class ModelConfig:
 ADDED_FIELDS: Mapping[str, Callable[[Mapping[str, Any]], Any]] = {
     "attention_dropout": lambda data: data.get("dropout"),
     "query_centre_update": lambda data: False,
+    "path_smoothing": lambda data: PATH_SMOOTHING,
 }
 """`ModelConfig` fields added after checkpoints were written, and, from such a config, the
-value it ran with (the attention weights' dropout was `dropout`; the centres were fixed)."""
+value it ran with (the attention weights' dropout was `dropout`; the centres were fixed), or
+for a decoding step, the value it is decoded with now (`path_smoothing`)."""
 
 
 def _from_dict(cls: type[Any], data: Mapping[str, Any]) -> Any:

@@ -18,7 +18,7 @@ from predictor.decoder import IntentionDecoder, LayerPrediction
 from predictor.encoder import SceneEncoder, SceneEncoding, scene_tensors
 from predictor.features import TRAJECTORY_LAYOUT
 from predictor.losses import LossTerms, risk_aware_loss
-from predictor.prediction import Prediction, batch_nms, inference
+from predictor.prediction import Prediction, batch_nms, inference, smooth_paths
 from predictor.samples import Batch
 
 _XY = TRAJECTORY_LAYOUT.indices("mu_x", "mu_y")
@@ -115,7 +115,9 @@ class RiskAwarePredictor(nn.Module):
         kept_scores = torch.gather(kept_scores, 1, order)
         b = keep.shape[0]
         rows = torch.arange(b, device=keep.device)[:, None]
-        trajectories = final.trajectories[rows, keep][..., _XY]
+        trajectories = smooth_paths(
+            final.trajectories[rows, keep][..., _XY], self.config.path_smoothing
+        )
         probabilities = kept_scores / kept_scores.sum(dim=1, keepdim=True).clamp_min(1e-12)
         mode_risk = None if final.risk is None else final.risk[rows, keep]
         risk_query = keep % self.config.n_risk if self.config.erq else None

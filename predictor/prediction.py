@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -71,6 +72,32 @@ def inference(module: nn.Module) -> Iterator[None]:
     finally:
         if was_training:
             module.train()
+
+
+@functools.lru_cache(maxsize=8)
+def path_smoother(steps: int, lam: float) -> torch.Tensor:
+    """`(steps, steps)` float32 S = (I + lam D3^T D3)^-1, D3 the third differences.
+
+    Whittaker's smoother of a sequence x: S x minimises |z - x|^2 + lam |D3 z|^2. It leaves
+    quadratics (constant acceleration) unchanged and damps a component of angular frequency
+    w per step by 1 / (1 + lam (2 - 2 cos w)^3): a zigzag of period two by 1 / (1 + 64 lam).
+    """
+    d3 = np.diff(np.eye(steps), 3, axis=0)
+    smoother = np.linalg.inv(np.eye(steps) + lam * d3.T @ d3)
+    return torch.from_numpy(smoother.astype(np.float32))
+
+
+def smooth_paths(trajectories: torch.Tensor, lam: float) -> torch.Tensor:
+    """Positions `(..., Tf, 2)` through `path_smoother(Tf, lam)` (unchanged if lam is 0).
+
+    The learned decoders regress each future position on its own; what they put out zigzags
+    from step to step by more than a car could steer (`predictor.config.PATH_SMOOTHING`).
+    """
+    steps = trajectories.shape[-2]
+    if lam == 0 or steps < 4:
+        return trajectories
+    s = path_smoother(steps, float(lam)).to(trajectories.device, trajectories.dtype)
+    return torch.einsum("ij,...jc->...ic", s, trajectories)
 
 
 def batch_nms(

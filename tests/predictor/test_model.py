@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -11,7 +13,7 @@ from predictor.encoder import scene_tensors
 from predictor.features import RISK_CHANNELS, TRAJECTORY_LAYOUT
 from predictor.layers import PolylineEncoder
 from predictor.model import RiskAwarePredictor
-from predictor.prediction import batch_nms
+from predictor.prediction import batch_nms, smooth_paths
 from predictor.samples import Samples
 from tests.predictor.conftest import intentions, small
 
@@ -163,7 +165,7 @@ def test_nms_within_classes_never_suppresses_across_them() -> None:
 
 def test_erq_nms_keeps_every_risk_level_of_one_endpoint(samples: Samples) -> None:
     """The 3 risk cells of an endpoint end 0.5 m apart: plain NMS keeps one of them only."""
-    config = small(n_end=4)
+    config = small(n_end=4, path_smoothing=0.0)  # the endpoints as they are put here
     model = build(samples, config)
     q = config.n_queries  # 4 endpoints x 3 levels, q = i * 3 + j
     traj = torch.zeros(1, q, TF, len(TRAJECTORY_LAYOUT))
@@ -180,6 +182,29 @@ def test_erq_nms_keeps_every_risk_level_of_one_endpoint(samples: Samples) -> Non
     assert plain.risk_query[0].tolist() == [0, 1, 2, 0, 0, 0]
     assert within.trajectories[0, :, -1, 0].tolist() == [0.0] * 3 + [20.0] * 3
     assert plain.trajectories[0, :, -1, 0].tolist() == [0.0] * 3 + [20.0, 40.0, 60.0]
+
+
+def test_kept_modes_are_smoothed_not_moved() -> None:
+    t = torch.arange(1, TF + 1, dtype=torch.float64) * 0.1
+    # Constant acceleration (a quadratic) passes unchanged; a zigzag of period two is damped
+    # by 1 / (1 + 64 lambda) away from the ends.
+    quadratic = torch.stack([20.0 * t - 2.0 * t**2, 0.3 * t**2], dim=-1)
+    torch.testing.assert_close(smooth_paths(quadratic, 3.0), quadratic, atol=1e-4, rtol=0)
+    zigzag = (-1.0) ** torch.arange(TF, dtype=torch.float64)
+    damped = smooth_paths(torch.stack([zigzag, zigzag], -1), 3.0)[10:-10]
+    assert damped.abs().max() < 2.0 / 193.0
+    assert smooth_paths(quadratic + 1.0, 0.0).equal(quadratic + 1.0)
+    # The model decodes through it: the same outputs with lambda 0 and 3 differ by S.
+    traj = torch.randn(2, 16, TF, len(TRAJECTORY_LAYOUT))
+    logits = torch.randn(2, 16)
+    config = small(rse=False, erq=False, apr=False, n_end=16, path_smoothing=0.0)
+    model = RiskAwarePredictor(config, torch.zeros(16, 2))
+    raw = model.prediction_from(LayerPrediction(traj, logits, None)).trajectories
+    model.config = dataclasses.replace(model.config, path_smoothing=3.0)
+    smoothed = model.prediction_from(LayerPrediction(traj, logits, None)).trajectories
+    torch.testing.assert_close(smoothed, smooth_paths(raw, 3.0))
+    with pytest.raises(ValueError, match="path_smoothing"):
+        small(path_smoothing=-1.0)
 
 
 def _greedy_nms(ends: np.ndarray, scores: np.ndarray, n_modes: int, distance: float) -> list[int]:

@@ -18,6 +18,7 @@ padding up to rounding), in eager PyTorch and in ONNX Runtime alike: trajectorie
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from predictor.checkpoint import SHIPPED_CHECKPOINTS, load_checkpoint
 from predictor.config import TaskConfig
 from predictor.encoder import SCENE_FIELDS
 from predictor.model import RiskAwarePredictor
-from predictor.prediction import Prediction, Predictor
+from predictor.prediction import Prediction, Predictor, smooth_paths
 from predictor.runtime import onnx_predictor
 from predictor.samples import Batch, Samples, load_samples
 from predictor.samples.arrays import zero_arrays
@@ -51,10 +52,17 @@ def stored_samples(task: TaskConfig) -> Samples:
     return Samples(**arrays)
 
 
-def stored_prediction(name: str) -> dict[str, np.ndarray]:
-    """The fixture's predictions of the shipped checkpoint `name` (its absent fields left out)."""
+def stored_prediction(name: str, path_smoothing: float) -> dict[str, np.ndarray]:
+    """The fixture's predictions of the shipped checkpoint `name` (its absent fields left out).
+
+    The fixture holds the modes as the decoder put them out; the kept modes now pass through
+    `smooth_paths` (linear, after NMS), so the stored ones are smoothed here the same way.
+    """
     with np.load(FIXTURE) as data:
-        return {f: data[f"{name}/{f}"] for f in PREDICTION_FIELDS if f"{name}/{f}" in data}
+        out = {f: data[f"{name}/{f}"] for f in PREDICTION_FIELDS if f"{name}/{f}" in data}
+    paths = smooth_paths(torch.from_numpy(out["trajectories"]).double(), path_smoothing)
+    out["trajectories"] = paths.numpy()
+    return out
 
 
 def predict_in_batches(model: Predictor, samples: Samples, batches: list[list[int]]) -> Prediction:
@@ -102,7 +110,7 @@ def test_shipped_checkpoints_predict_as_before_in_pytorch(
 ) -> None:
     name, model, samples = shipped
     got = predict_in_batches(model, samples, batchings(len(samples))[batching])
-    assert_same_outputs(got, stored_prediction(name))
+    assert_same_outputs(got, stored_prediction(name, model.config.path_smoothing))
 
 
 def test_untrimmed_batches_predict_as_before(
@@ -111,7 +119,7 @@ def test_untrimmed_batches_predict_as_before(
     # Padded to the task's 32 agents and 96 polylines: what a training batch may hold.
     name, model, samples = shipped
     prediction = model.predict(Batch.from_samples(samples))
-    assert_same_outputs(prediction, stored_prediction(name))
+    assert_same_outputs(prediction, stored_prediction(name, model.config.path_smoothing))
 
 
 @pytest.mark.slow  # the export is about half a minute of one core
@@ -121,7 +129,7 @@ def test_shipped_checkpoints_predict_as_before_in_onnx_runtime(
     name, model, samples = shipped
     onnx = onnx_predictor(model, name, tmp_path, rebuild=True)
     got = predict_in_batches(onnx, samples, batchings(len(samples))["in fours"])
-    assert_same_outputs(got, stored_prediction(name))
+    assert_same_outputs(got, stored_prediction(name, model.config.path_smoothing))
 
 
 def write_fixture(runs: list[Path], per_run: int = 6) -> None:
@@ -139,6 +147,8 @@ def write_fixture(runs: list[Path], per_run: int = 6) -> None:
     for name, path in sorted(SHIPPED_CHECKPOINTS.items()):
         model, info = load_checkpoint(path)
         assert info.config.task == task, f"{path}: not the default task"
+        # Stored as the decoder puts them out; `stored_prediction` smooths them.
+        model.config = dataclasses.replace(model.config, path_smoothing=0.0)
         prediction = model.predict(samples.batch(np.arange(len(samples))))
         for f in PREDICTION_FIELDS:
             value = getattr(prediction, f)
