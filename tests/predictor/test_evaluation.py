@@ -325,3 +325,17 @@ def samples_times() -> np.ndarray:
     from predictor.config import TaskConfig
 
     return TaskConfig().future_times
+
+
+def test_learning_curves_are_read_from_the_trainings(checkpoint: Path, tmp_path: Path) -> None:
+    from tools.learning_curves import draw, read_curve, summary
+
+    curve = read_curve(checkpoint)
+    assert curve is not None and curve.name == "ours" and len(curve.val_min_fde) == 1
+    history = json.loads((checkpoint / "last.json").read_text())["meta"]["history"]
+    assert curve.val_min_fde[0] == history[0]["val"]["k=6"]["all"]["minFDE"]
+    assert curve.still_improving  # one epoch: its best is its last
+    assert summary(curve).startswith("ours: 1 epochs, best 1 (")
+    assert read_curve(tmp_path) is None  # no training there
+    draw([curve], tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").read_bytes()[:4] == b"\x89PNG"
