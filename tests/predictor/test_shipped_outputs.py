@@ -6,6 +6,9 @@ main at ddfee4b, before any of the speed changes, with
 
     python -m tests.predictor.test_shipped_outputs RUN_A RUN_B
 
+(`python -m tests.predictor.test_shipped_outputs` without runs keeps the stored samples and
+writes the predictions of the checkpoints shipped now.)
+
 RUN_A the predictor tests' run (`cosim run --predictor none --net ring_merge --hazards 6
 --seed 11 --drivers v2`: its 6 onset samples) and RUN_B the inference benchmark's
 (`--hazards 16 --targets 8 --seed 3`: the 6 of its onset samples with the most agents). The
@@ -133,14 +136,21 @@ def test_shipped_checkpoints_predict_as_before_in_onnx_runtime(
 
 
 def write_fixture(runs: list[Path], per_run: int = 6) -> None:
-    """Write `FIXTURE` from the onset samples of `runs` (the most agents first, `per_run` each)."""
+    """Write `FIXTURE` from the onset samples of `runs` (the most agents first, `per_run` each).
+
+    Without runs, the fixture's own stored samples are kept and only the predictions are
+    written again (new shipped checkpoints, from code this test has checked).
+    """
     task = TaskConfig()
-    parts = []
-    for run in runs:
-        samples = load_samples(run, None, task, cache_dir=False)
-        order = np.argsort(-samples.sizes()[:, 0], kind="stable")[:per_run]
-        parts.append(samples.subset(np.sort(order)))
-    samples = Samples.concat(parts, task)
+    if not runs:
+        samples = stored_samples(task)
+    else:
+        parts = []
+        for run in runs:
+            run_samples = load_samples(run, None, task, cache_dir=False)
+            order = np.argsort(-run_samples.sizes()[:, 0], kind="stable")[:per_run]
+            parts.append(run_samples.subset(np.sort(order)))
+        samples = Samples.concat(parts, task)
     n, m = samples.sizes().max(axis=0)
     kept = samples.trim(int(n), int(m))
     out = {f"scene/{name}": getattr(kept, name) for name in SCENE_FIELDS}
