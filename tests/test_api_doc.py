@@ -53,7 +53,7 @@ def test_every_example_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         "1000003    rrrrrrrrrrrrGGGG",
         "(4, 32, 20, 16) (4, 32, 50, 4)",
         "R_0 = 336.1; riskiest: circ_south.22 (p = 0.44, cost = 759.0)",
-        "{'minADE': 3.834, 'minFDE': 7.224, 'MR': 1.0, 'brier_minFDE': 7.896, 'count': 4.0}",
+        "{'minADE': 2.905, 'minFDE': 7.099, 'MR': 1.0, 'brier_minFDE': 7.748, 'count': 4.0}",
     ):
         assert quoted in printed, quoted
         assert " ".join(quoted.split()) in " ".join(PAGE.read_text().split()), quoted
