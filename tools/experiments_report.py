@@ -170,9 +170,10 @@ def drivability_section(doc: Mapping[str, Any], names: Sequence[str]) -> str:
             f"{top['yaw_rate_median']:.3f} | {met} |"
         )
     return (
-        f"### {caption}\n\nThe lateral acceleration (speed x yaw rate) at every future step of the 6 kept modes, the "
-        "heading from each step's central difference as the tailored metrics read it "
-        "(`predictor.safety.drivability`), against mu g = 8.8 m/s^2; the target: at least "
+        f"### {caption}\n\nThe lateral acceleration (speed x yaw rate) at every future step "
+        "of the 6 kept modes, read chord by chord: each step's heading from the previous "
+        "position, nothing smoothed (`predictor.safety.drivability`), against mu g = 8.8 "
+        "m/s^2; the target: at least "
         f"{DRIVABLE_SHARE:.0%} of steps within it. The recorded futures are read the same way "
         "(up to a collision's contact).\n\n" + "\n".join(lines) + "\n"
     )
