@@ -4,14 +4,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 ARGS ?= --net ring_merge --hazards 50 --seed 1 --out runs/ring_merge --overwrite
 
-# The shipped checkpoints (docs/predictor.md): the dataset, both trainings, the copies. The
-# shipped ones were trained on the v3 population as it was at commit 85ee163, before its
-# manoeuvre mix was retuned (docs/realism.md): this recipe makes today's v3 data instead.
-DATA ?= runs/ds4600_v3
-TRAIN_ARGS ?= --config small --epochs 12 --patience 4 --lr 1e-3 --batch-size 32 \
-	--before-onset 10,20,30,40 --seed 0
+# The shipped risk-aware checkpoint (docs/predictor.md): the dataset, the training, the copy.
+# It was trained on this dataset as made at commit 73ac6e3; mtr_small is still the previous
+# round's (docs/predictor.md), `make mtr-checkpoint` trains it by the same recipe.
+DATA ?= runs/ds10k_v3
+TRAIN_ARGS ?= --config small --epochs 10 --patience 3 --lr 1e-3 --batch-size 32 \
+	--before-onset 20,40 --seed 0
 
-.PHONY: venv run test lint checkpoints
+.PHONY: venv run test lint checkpoints mtr-checkpoint
 
 $(BIN)/cosim: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -41,8 +41,10 @@ lint: venv
 	$(BIN)/mypy
 
 checkpoints: venv
-	$(BIN)/cosim dataset --events 4600 --workers 2 --targets 8 --seed 0 --drivers v3 --out $(DATA)
+	$(BIN)/cosim dataset --events 10000 --workers 2 --targets 8 --seed 0 --drivers v3 --out $(DATA)
 	$(BIN)/cosim train --data $(DATA) --model risk_aware $(TRAIN_ARGS) --out runs/train/risk_aware
-	$(BIN)/cosim train --data $(DATA) --model mtr $(TRAIN_ARGS) --out runs/train/mtr
 	$(BIN)/python -m tools.ship_checkpoint runs/train/risk_aware/best.json --data $(DATA)
+
+mtr-checkpoint: venv
+	$(BIN)/cosim train --data $(DATA) --model mtr $(TRAIN_ARGS) --out runs/train/mtr
 	$(BIN)/python -m tools.ship_checkpoint runs/train/mtr/best.json --data $(DATA)
