@@ -8,6 +8,7 @@ variants, the dataset and the trainings; the hand-written reading between `READI
 
 from __future__ import annotations
 
+import itertools
 import json
 import shlex
 import statistics
@@ -20,6 +21,7 @@ from predictor.evaluation import merge_metrics, read_metrics
 from predictor.model_sources import PLAIN_NMS
 from predictor.tables import (
     COLLISION_PROBABILITY,
+    GROUP_TITLES,
     SUMMARY,
     TABLE_III,
     TABLE_III_FULL,
@@ -179,6 +181,143 @@ def drivability_section(doc: Mapping[str, Any], names: Sequence[str]) -> str:
     )
 
 
+OURS = "risk_aware"
+"""The model the targets are about (Ours-3rq)."""
+OURS_SEED = "risk_aware_seed1"
+BASELINES = ("cv", "ca", "lstm", "gru", "mtr", "mtr16")
+"""What Ours-3rq is to beat (issue 17): the best of these in each cell."""
+TAILORED_WINS = 9
+AUROC_TARGET = 0.85
+K1_RATIO = 2.0
+LEVEL_SHARE = 0.10
+
+
+def _number(doc: Mapping[str, Any], label: str, path: Sequence[str]) -> float | None:
+    """The metric at `path` of model `label`, or None where absent or not a number."""
+    node: Any = doc["models"].get(label)
+    for key in path:
+        if not isinstance(node, Mapping) or key not in node:
+            return None
+        node = node[key]
+    return float(node) if isinstance(node, int | float) and node == node else None
+
+
+def _best_baseline(
+    doc: Mapping[str, Any], path: Sequence[str], higher: bool = False
+) -> tuple[str, float] | None:
+    """(label, value) of the best baseline at `path` (lowest unless `higher`)."""
+    found = [(b, v) for b in BASELINES if (v := _number(doc, b, path)) is not None]
+    if not found:
+        return None
+    return (max if higher else min)(found, key=lambda x: x[1])
+
+
+def _distance_cells(doc: Mapping[str, Any]) -> tuple[int, int, list[str]]:
+    """Ours against the best baseline on minADE and minFDE (k = 6) in every group.
+
+    Returns (cells won by more than the two-seed spread, cells, the misses as text); the
+    spread of a cell is |ours - ours with seed + 1| there (0 where no second seed ran).
+    """
+    won, cells, misses = 0, 0, []
+    for g in COLLISION_GROUPS:
+        for key in ("minADE", "minFDE"):
+            path = ("classical", "k=6", g, key)
+            ours, best = _number(doc, OURS, path), _best_baseline(doc, path)
+            if ours is None or best is None:
+                continue
+            other = _number(doc, OURS_SEED, path)
+            spread = abs(ours - other) if other is not None else 0.0
+            cells += 1
+            if ours < best[1] - spread:
+                won += 1
+            else:
+                title = BY_NAME[best[0]].title
+                misses.append(f"{GROUP_TITLES[g]} {key} {ours:.3f} against {title} {best[1]:.3f}")
+    return won, cells, misses
+
+
+def targets_section(doc: Mapping[str, Any], holdout: Mapping[str, Any] | None) -> str:
+    """Issue 17's targets, each with its figure and whether it is met, from the metrics."""
+    if OURS not in doc["models"]:
+        return "Not run yet: no Ours-3rq evaluation.\n"
+    rows: list[tuple[str, str, bool | None]] = []
+    won, cells, misses = _distance_cells(doc)
+    seeds = OURS_SEED in doc["models"]
+    rows.append((
+        "Ours-3rq better than the best of CV, CA, LSTM, GRU, MTR, MTR-16 on minADE and "
+        "minFDE (k = 6) in every group, by more than the two-seed spread",
+        f"{won} of {cells} cells" + ("" if seeds else " (no second seed: spread taken as 0)")
+        + (f"; missed: {'; '.join(misses)}" if misses else ""),
+        won == cells and seeds,
+    ))  # fmt: skip
+    wins, metrics, lost = 0, 0, []
+    for c in TABLE_IV:
+        ours, best = _number(doc, OURS, c.path), _best_baseline(doc, c.path)
+        if ours is None or best is None:
+            continue
+        metrics += 1
+        if ours < best[1]:
+            wins += 1
+        else:
+            lost.append(f"{c.name} ({BY_NAME[best[0]].title} {best[1]:.3g}, ours {ours:.3g})")
+    rows.append((
+        f"Ours-3rq wins at least {TAILORED_WINS} of the 11 tailored metrics against the best "
+        "baseline",
+        f"{wins} of {metrics}" + (f"; lost: {', '.join(lost)}" if lost else ""),
+        wins >= TAILORED_WINS,
+    ))  # fmt: skip
+    auc = _number(doc, OURS, ("tailored", "all", "AUC_P_coll"))
+    rows.append((
+        f"collision-probability AUROC at least {AUROC_TARGET}",
+        "-" if auc is None else f"{auc:.3f}",
+        None if auc is None else auc >= AUROC_TARGET,
+    ))  # fmt: skip
+    k1 = _number(doc, OURS, ("classical", "k=1", "all", "minADE"))
+    k6 = _number(doc, OURS, ("classical", "k=6", "all", "minADE"))
+    ratio = None if k1 is None or not k6 else k1 / k6
+    rows.append((
+        f"k = 1 minADE at most {K1_RATIO:g} times k = 6 (all groups)",
+        "-" if ratio is None else f"{k1:.3f} / {k6:.3f} = {ratio:.2f}",
+        None if ratio is None else ratio <= K1_RATIO,
+    ))  # fmt: skip
+    levels = doc["models"][OURS].get("risk_queries") or []
+    if levels:
+        total = sum(q["modes"] for q in levels) or 1
+        shares = [q["modes"] / total for q in levels]
+        crash = [q["crash_rate"] for q in levels]
+        rows.append((
+            f"every risk level supplies at least {LEVEL_SHARE:.0%} of the kept modes",
+            ", ".join(f"{q['level']:g}: {s:.1%}" for q, s in zip(levels, shares, strict=True)),
+            min(shares) >= LEVEL_SHARE,
+        ))  # fmt: skip
+        rows.append((
+            "the crash rate rises with the risk level (Table VIII)",
+            ", ".join(f"{q['level']:g}: {c:.1%}" for q, c in zip(levels, crash, strict=True)),
+            all(a < b for a, b in itertools.pairwise(crash)),
+        ))  # fmt: skip
+    if holdout is not None and OURS in holdout["models"]:
+        won_h, cells_h, misses_h = _distance_cells(holdout)
+        rows.append((
+            "the same ordering on `rural_merge` (minADE and minFDE, k = 6, every group)",
+            f"{won_h} of {cells_h} cells"
+            + (f"; missed: {'; '.join(misses_h)}" if misses_h else ""),
+            won_h == cells_h,
+        ))  # fmt: skip
+    drive = _number(doc, OURS, ("drivability", "top6", "within_friction"))
+    rows.append((
+        f"kept modes within friction (8.8 m/s^2) at {DRIVABLE_SHARE:.0%} of steps or more",
+        "-" if drive is None else f"{drive:.1%}",
+        None if drive is None else drive >= DRIVABLE_SHARE,
+    ))  # fmt: skip
+    verdict = {True: "met", False: "**missed**", None: "not measured"}
+    lines = ["| target (issue 17) | figure | |", "|---|---|---|"]
+    lines += [f"| {t} | {f} | {verdict[m]} |" for t, f, m in rows]
+    return (
+        "Generated from the metrics above; the best baseline is chosen per cell (per group "
+        "and metric) among those evaluated. Test split unless said.\n\n" + "\n".join(lines) + "\n"
+    )
+
+
 def dataset_section(data: Path) -> str:
     """Nets, events per split, seed and the command that regenerates the dataset."""
     manifest = data / "manifest.json"
@@ -279,6 +418,8 @@ def report(out: Path, path: Path, data: Path | None, command: str) -> str:
         "Generated comparison (risk_aware = Ours-3rq against MTR):\n",
         comparison(doc, "risk_aware", "mtr") or "Needs both models.",
         "",
+        "### The targets\n",
+        targets_section(doc, merged(out / "eval_holdout")),
         "## Tables\n",
         _section(
             "Table III: classical metrics, k = 6 (collision samples scored up to their contact)",

@@ -254,6 +254,12 @@ def test_the_results_report_is_generated_from_the_metrics_files(
     assert "plain NMS" not in training  # one checkpoint, one row
     assert "minADE (k = 6) of risk_aware against mtr: -50.0% on average" in text
     assert "Not run yet." in text  # Table VII: no weights trained
+    # The targets: against the best baseline of each cell (here MTR, at twice our minADE).
+    targets = text.split("### The targets")[1].split("## Tables")[0]
+    assert "| collision-probability AUROC at least 0.85 |" in targets
+    row = next(line for line in targets.splitlines() if line.startswith("| Ours-3rq better"))
+    assert "(no second seed: spread taken as 0)" in row and "| **missed** |" in row
+    assert "Non-collision minFDE" in row and "minADE" not in row.split("missed:")[1].split(";")[0]
     assert "### Two seeds of one recipe\n\nNot run yet." in text
     assert "held-out network" in text and "Not run" in text
     # Drivability: the recorded futures and each model's kept modes, read from metrics.json.
