@@ -46,7 +46,7 @@ from predictor.contract.manifest import SPLITS
 from predictor.contract.window import COLLISION_GROUPS
 from predictor.features import FUTURE_LAYOUT
 from predictor.inference import SamplePredictions, evaluate_classical, predict_samples
-from predictor.metrics import scored_steps
+from predictor.metrics import mode_spread, scored_steps
 from predictor.model_sources import ModelSource, common_task, plain_nms_variant
 from predictor.safety import (
     ModeOutcomes,
@@ -83,8 +83,9 @@ class ModelResult:
             collision samples up to their contact.
         classical_full: the same over the full future for every sample.
         tailored: `{group or "all": tailored_metrics(...)}`.
-        drivability: `{"top6": ..., "most_probable": ...}` of `predictor.safety.drivability`:
-            the lateral acceleration the kept modes need, against friction.
+        drivability: `{"top6": ..., "most_probable": ...}` of `predictor.safety.drivability`
+            (the lateral acceleration the kept modes need, against friction) and `spread`,
+            `predictor.metrics.mode_spread` (how many different endpoints they are).
     """
 
     source: ModelSource
@@ -218,6 +219,7 @@ def evaluate_model(
     paths = {
         "top6": drivability(traj, task.future_times),
         "most_probable": drivability(traj[:, 0], task.future_times),
+        "spread": mode_spread(traj),
     }
     return ModelResult(
         source, traj, prob, query, head, outcomes, classical, classical_full, tailored, paths

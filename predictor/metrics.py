@@ -289,3 +289,37 @@ def metrics_by_group(
         )
     out["all"] = classical_metrics(pred, prob, gt, mask, k)
     return out
+
+
+DISTINCT_DISTANCE = 1.0
+"""Endpoints closer than this (m) count as one in `mode_spread`."""
+
+
+def mode_spread(trajectories: ArrayLike, distance: float = DISTINCT_DISTANCE) -> dict[str, float]:
+    """How many different futures the kept modes are: their endpoints, per sample.
+
+    Args:
+        trajectories: `(E, K, Tf, 2)` the kept modes, most probable first (m).
+        distance: endpoints closer than this are one (m).
+
+    Returns:
+        `distinct_endpoints`: the mean number of endpoints left when each mode, in
+        probability order, is dropped if it ends within `distance` of one kept before it
+        (K where all differ); `nearest_pair_median`: the median over samples of the smallest
+        distance between two of a sample's endpoints (m).
+    """
+    ends = np.asarray(trajectories, dtype=np.float64)[:, :, -1, :2]  # (E, K, 2)
+    e, k = ends.shape[:2]
+    if e == 0 or k < 2:
+        distinct = float(k) if e else float("nan")
+        return {"distinct_endpoints": distinct, "nearest_pair_median": float("nan")}
+    gap = np.linalg.norm(ends[:, :, None] - ends[:, None], axis=-1)  # (E, K, K)
+    # Mode j is a duplicate if it ends near some earlier mode i < j that is itself kept.
+    kept = np.ones((e, k), np.bool_)
+    for j in range(1, k):
+        kept[:, j] = ~((gap[:, j, :j] < distance) & kept[:, :j]).any(axis=1)
+    upper = np.triu_indices(k, 1)
+    return {
+        "distinct_endpoints": float(kept.sum(axis=1).mean()),
+        "nearest_pair_median": float(np.median(gap[:, upper[0], upper[1]].min(axis=1))),
+    }

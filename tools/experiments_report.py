@@ -143,24 +143,32 @@ DRIVABLE_SHARE = 0.95
 """Issue 17's target: the kept modes within friction at this share of their steps or more."""
 
 
+def _spread(drivability: Mapping[str, Any]) -> str:
+    """`distinct endpoints | nearest pair` cells of a model's `drivability.spread` (or -)."""
+    spread = drivability.get("spread") or {}
+    cells = (spread.get("distinct_endpoints"), spread.get("nearest_pair_median"))
+    return " | ".join("-" if v is None else f"{v:.2f}" for v in cells)  # one mode: no pair
+
+
 def drivability_section(doc: Mapping[str, Any], names: Sequence[str]) -> str:
     """The lateral acceleration the kept modes need (`predictor.safety.drivability`)."""
-    caption = "Drivable modes: the lateral acceleration read from each path"
+    caption = "Drivable and distinct modes: the lateral acceleration read from each path"
     rows = [(title, doc["models"][label].get("drivability")) for title, label in titled(doc, names)]
     rows = [(title, d) for title, d in rows if d]
     if not rows:
         return f"### {caption}\n\nNot run yet (metrics.json without `drivability`).\n"
     lines = [
         "| Method | within 8.8 m/s^2, top 6 | within, most probable | median (m/s^2) | "
-        "p95 (m/s^2) | median yaw rate (rad/s) | target |",
-        "|---|---:|---:|---:|---:|---:|---|",
+        "p95 (m/s^2) | median yaw rate (rad/s) | target | distinct endpoints of 6 | "
+        "nearest two endpoints (m) |",
+        "|---|---:|---:|---:|---:|---:|---|---:|---:|",
     ]
     recorded = doc["data"].get("drivability")
     if recorded:
         lines.append(
             f"| recorded futures | {recorded['within_friction']:.1%} | | "
             f"{recorded['lat_accel_median']:.2f} | {recorded['lat_accel_p95']:.2f} | "
-            f"{recorded['yaw_rate_median']:.3f} | |"
+            f"{recorded['yaw_rate_median']:.3f} | | | |"
         )
     for title, d in rows:
         top, first = d["top6"], d["most_probable"]
@@ -169,7 +177,7 @@ def drivability_section(doc: Mapping[str, Any], names: Sequence[str]) -> str:
         lines.append(
             f"| {title} | {top['within_friction']:.1%} | {first['within_friction']:.1%} | "
             f"{top['lat_accel_median']:.2f} | {top['lat_accel_p95']:.2f} | "
-            f"{top['yaw_rate_median']:.3f} | {met} |"
+            f"{top['yaw_rate_median']:.3f} | {met} | {_spread(d)} |"
         )
     return (
         f"### {caption}\n\nThe lateral acceleration (speed x yaw rate) at every future step "
@@ -177,7 +185,10 @@ def drivability_section(doc: Mapping[str, Any], names: Sequence[str]) -> str:
         "position, nothing smoothed (`predictor.safety.drivability`), against mu g = 8.8 "
         "m/s^2; the target: at least "
         f"{DRIVABLE_SHARE:.0%} of steps within it. The recorded futures are read the same way "
-        "(up to a collision's contact).\n\n" + "\n".join(lines) + "\n"
+        "(up to a collision's contact). Distinct endpoints: the kept modes left when each, in "
+        "probability order, is dropped if it ends within 1 m of one kept before it "
+        "(`predictor.metrics.mode_spread`); nearest two: the median over samples of the "
+        "smallest distance between two endpoints.\n\n" + "\n".join(lines) + "\n"
     )
 
 

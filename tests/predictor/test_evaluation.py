@@ -263,7 +263,7 @@ def test_the_results_report_is_generated_from_the_metrics_files(
     assert "### Two seeds of one recipe\n\nNot run yet." in text
     assert "held-out network" in text and "Not run" in text
     # Drivability: the recorded futures and each model's kept modes, read from metrics.json.
-    paths = text.split("### Drivable modes")[1].split("##")[0]
+    paths = text.split("### Drivable and distinct modes")[1].split("##")[0]
     recorded = doc["data"]["drivability"]
     assert f"| recorded futures | {recorded['within_friction']:.1%} |" in paths
     top = ours["drivability"]["top6"]

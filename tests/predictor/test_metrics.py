@@ -15,6 +15,7 @@ from predictor.metrics import (
     min_ade,
     min_fde,
     miss,
+    mode_spread,
     scored_steps,
     top_k,
 )
@@ -26,6 +27,17 @@ GT = np.array([[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]])  # (1, 3, 2)
 def modes(*offsets: tuple[float, float]) -> np.ndarray:
     """(1, K, 3, 2): the ground truth shifted by a constant offset per mode."""
     return np.stack([GT[0] + np.array(o) for o in offsets])[None]
+
+
+def test_mode_spread_counts_endpoints_that_differ() -> None:
+    # Ends at x = 3 + offset: 0 and 0.5 are one (within 1 m), 0.5 and 1.2 would be one too
+    # but 0.5 was dropped, so 1.2 (1.2 m from the kept 0) stays; 5 differs.
+    spread = mode_spread(modes((0.0, 0.0), (0.5, 0.0), (1.2, 0.0), (5.0, 0.0)))
+    assert spread["distinct_endpoints"] == 3.0
+    assert spread["nearest_pair_median"] == pytest.approx(0.5)
+    two = np.concatenate([modes((0, 0), (0, 3), (0, 6)), modes((0, 0), (0, 0.1), (0, 0.2))])
+    assert mode_spread(two) == {"distinct_endpoints": 2.0, "nearest_pair_median": 1.55}
+    assert mode_spread(modes((0.0, 0.0)))["distinct_endpoints"] == 1.0
 
 
 def test_min_ade_and_fde() -> None:
