@@ -62,7 +62,7 @@ class ModelSource:
                 source=str(self.checkpoint),
                 weights_sha256=doc.get("weights_sha256"),
                 config=self.config.to_dict(),
-                training=training_summary(self.meta),
+                training=training_summary(self.meta, _whole_training(self.checkpoint)),
             )
         if self.risk_levels:
             out["nms"] = "plain" if self.variant_of is not None else "within_risk_level"
@@ -95,9 +95,28 @@ def plain_nms_variant(source: ModelSource) -> ModelSource | None:
     )
 
 
-def training_summary(meta: Mapping[str, Any]) -> dict[str, Any]:
-    """From a checkpoint's meta: epochs run, best epoch, its validation metric, seconds."""
-    history = meta.get("history", [])
+def _whole_training(checkpoint: Path) -> Mapping[str, Any] | None:
+    """The meta of the training's last epoch beside a `best.json` (its `last.json`), if any.
+
+    A best checkpoint's own history ends at the best epoch; the epochs and seconds of the
+    whole training are the last one's.
+    """
+    last = checkpoint.with_name("last.json")
+    if checkpoint.name != "best.json" or not last.is_file():
+        return None
+    meta = json.loads(last.read_text()).get("meta")
+    return meta if isinstance(meta, Mapping) else None
+
+
+def training_summary(
+    meta: Mapping[str, Any], whole: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """From a checkpoint's meta: epochs run, best epoch, its validation metric, seconds.
+
+    `whole`: the meta of the same training's last epoch, for the epochs and seconds of the
+    whole training (a best checkpoint's history ends at the best epoch).
+    """
+    history = (whole or meta).get("history", [])
     seconds = sum(float(h.get("seconds", 0.0)) for h in history if isinstance(h, Mapping))
     args = meta.get("args", {})
     return {

@@ -345,3 +345,19 @@ def test_learning_curves_are_read_from_the_trainings(checkpoint: Path, tmp_path:
     assert read_curve(tmp_path) is None  # no training there
     draw([curve], tmp_path / "curves.png")
     assert (tmp_path / "curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_best_checkpoint_reports_its_whole_training(checkpoint: Path, tmp_path: Path) -> None:
+    from predictor.model_sources import load_models, parse_models
+
+    # A training whose best epoch came before its last: best.json's own history is shorter.
+    folder = tmp_path / "run"
+    shutil.copytree(checkpoint, folder)
+    last = json.loads((folder / "last.json").read_text())
+    epoch = dict(last["meta"]["history"][0], epoch=1, seconds=7.0)
+    last["meta"]["history"].append(epoch)
+    (folder / "last.json").write_text(json.dumps(last))
+    (source,) = load_models(parse_models(str(folder / "best.json")))
+    training = source.describe()["training"]
+    assert training["epochs_run"] == 2 and training["best_epoch"] == 0
+    assert training["seconds"] == pytest.approx(last["meta"]["history"][0]["seconds"] + 7.0)
