@@ -4,9 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 ARGS ?= --net ring_merge --hazards 50 --seed 1 --out runs/ring_merge --overwrite
 
-# The shipped risk-aware checkpoint (docs/predictor.md): the dataset, the training, the copy.
-# It was trained on this dataset as made at commit 73ac6e3; mtr_small is still the previous
-# round's (docs/predictor.md), `make mtr-checkpoint` trains it by the same recipe.
+# The shipped checkpoints (docs/predictor.md): the dataset, both trainings, the copies. They
+# were trained on this dataset as made at commit 73ac6e3 (`make mtr-checkpoint`: the MTR one
+# alone, on a dataset already made).
 DATA ?= runs/ds10k_v3
 TRAIN_ARGS ?= --config small --epochs 10 --patience 3 --lr 1e-3 --batch-size 32 \
 	--before-onset 20,40 --seed 0
@@ -44,6 +44,7 @@ checkpoints: venv
 	$(BIN)/cosim dataset --events 10000 --workers 2 --targets 8 --seed 0 --drivers v3 --out $(DATA)
 	$(BIN)/cosim train --data $(DATA) --model risk_aware $(TRAIN_ARGS) --out runs/train/risk_aware
 	$(BIN)/python -m tools.ship_checkpoint runs/train/risk_aware/best.json --data $(DATA)
+	$(MAKE) mtr-checkpoint
 
 mtr-checkpoint: venv
 	$(BIN)/cosim train --data $(DATA) --model mtr $(TRAIN_ARGS) --out runs/train/mtr
