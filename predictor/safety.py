@@ -86,6 +86,16 @@ class ModeOutcomes:
         )
 
 
+def _carried_heading(raw: FloatArray, moving: BoolArray) -> FloatArray:
+    """`raw` headings `(..., T)` where `moving`, else the last moving one (0 before any)."""
+    index = np.where(moving, np.arange(raw.shape[-1]), -1)
+    index = np.maximum.accumulate(index, axis=-1)
+    out: FloatArray = np.where(
+        index >= 0, np.take_along_axis(raw, np.maximum(index, 0), axis=-1), 0.0
+    )
+    return out
+
+
 def path_states(
     trajectories: ArrayLike, times: ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -118,9 +128,7 @@ def path_states(
     moving = length > _STILL
     raw = np.arctan2(tangent[..., 1], tangent[..., 0])
     # Carry the last moving tangent's heading forward (0, the t0 heading, before any).
-    index = np.where(moving, np.arange(xy.shape[-2]), -1)
-    index = np.maximum.accumulate(index, axis=-1)
-    heading = np.where(index >= 0, np.take_along_axis(raw, np.maximum(index, 0), axis=-1), 0.0)
+    heading = _carried_heading(raw, moving)
     speed = length / span
     previous = np.concatenate([np.zeros((*heading.shape[:-1], 1)), heading[..., :-1]], axis=-1)
     turn = (heading - previous + np.pi) % (2.0 * np.pi) - np.pi
@@ -151,8 +159,7 @@ def chord_kinematics(trajectories: ArrayLike, times: ArrayLike) -> tuple[FloatAr
     chord = np.diff(pts, axis=-2)  # (..., Tf, 2)
     length = np.hypot(chord[..., 0], chord[..., 1])
     raw = np.arctan2(chord[..., 1], chord[..., 0])
-    index = np.maximum.accumulate(np.where(length > _STILL, np.arange(xy.shape[-2]), -1), axis=-1)
-    heading = np.where(index >= 0, np.take_along_axis(raw, np.maximum(index, 0), axis=-1), 0.0)
+    heading = _carried_heading(raw, length > _STILL)
     previous = np.concatenate([np.zeros((*heading.shape[:-1], 1)), heading[..., :-1]], axis=-1)
     turn = np.abs((heading - previous + np.pi) % (2.0 * np.pi) - np.pi)
     dt = np.diff(t)

@@ -148,7 +148,8 @@ class Table:
     rows: list[tuple[str, list[float | None]]]
 
 
-def _lookup(entry: Mapping[str, Any], path: Sequence[str]) -> float | None:
+def lookup(entry: Mapping[str, Any], path: Sequence[str]) -> float | None:
+    """The finite number at `path` (keys) inside `entry`, or None where absent or not one."""
     value: Any = entry
     for key in path:
         if not isinstance(value, Mapping) or key not in value:
@@ -175,7 +176,7 @@ def build_table(
     return Table(
         title,
         list(columns),
-        [(name, [_lookup(models[label], c.path) for c in columns]) for name, label in chosen],
+        [(name, [lookup(models[label], c.path) for c in columns]) for name, label in chosen],
     )
 
 
@@ -257,7 +258,7 @@ def risk_query_table(
         values: list[float | None] = []
         for c in columns:
             queries = models[c.path[1]]["risk_queries"]
-            values.append(_lookup(queries[i], c.path[:1]) if i < len(queries) else None)
+            values.append(lookup(queries[i], c.path[:1]) if i < len(queries) else None)
         rows.append((ROMAN[i], values))
     return Table("Risk Query Level", columns, rows)
 

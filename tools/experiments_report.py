@@ -33,6 +33,7 @@ from predictor.tables import (
     Table,
     build_table,
     group_counts,
+    lookup,
     markdown,
     risk_levels_note,
     risk_query_table,
@@ -205,12 +206,7 @@ LEVEL_SHARE = 0.10
 
 def _number(doc: Mapping[str, Any], label: str, path: Sequence[str]) -> float | None:
     """The metric at `path` of model `label`, or None where absent or not a number."""
-    node: Any = doc["models"].get(label)
-    for key in path:
-        if not isinstance(node, Mapping) or key not in node:
-            return None
-        node = node[key]
-    return float(node) if isinstance(node, int | float) and node == node else None
+    return lookup(doc["models"].get(label, {}), path)
 
 
 def _best_baseline(
@@ -247,6 +243,13 @@ def _distance_cells(doc: Mapping[str, Any]) -> tuple[int, int, list[str]]:
     return won, cells, misses
 
 
+def _bound_row(
+    target: str, value: float | None, figure: str, met: bool
+) -> tuple[str, str, bool | None]:
+    """A targets row of one figure against a bound: `-` and not measured where it is None."""
+    return (target, "-", None) if value is None else (target, figure, met)
+
+
 def targets_section(doc: Mapping[str, Any], holdout: Mapping[str, Any] | None) -> str:
     """Issue 17's targets, each with its figure and whether it is met, from the metrics."""
     if OURS not in doc["models"]:
@@ -278,18 +281,18 @@ def targets_section(doc: Mapping[str, Any], holdout: Mapping[str, Any] | None) -
         wins >= TAILORED_WINS,
     ))  # fmt: skip
     auc = _number(doc, OURS, ("tailored", "all", "AUC_P_coll"))
-    rows.append((
-        f"collision-probability AUROC at least {AUROC_TARGET}",
-        "-" if auc is None else f"{auc:.3f}",
-        None if auc is None else auc >= AUROC_TARGET,
+    rows.append(_bound_row(
+        f"collision-probability AUROC at least {AUROC_TARGET}", auc,
+        f"{auc:.3f}" if auc is not None else "",
+        auc is not None and auc >= AUROC_TARGET,
     ))  # fmt: skip
     k1 = _number(doc, OURS, ("classical", "k=1", "all", "minADE"))
     k6 = _number(doc, OURS, ("classical", "k=6", "all", "minADE"))
     ratio = None if k1 is None or not k6 else k1 / k6
-    rows.append((
-        f"k = 1 minADE at most {K1_RATIO:g} times k = 6 (all groups)",
-        "-" if ratio is None else f"{k1:.3f} / {k6:.3f} = {ratio:.2f}",
-        None if ratio is None else ratio <= K1_RATIO,
+    rows.append(_bound_row(
+        f"k = 1 minADE at most {K1_RATIO:g} times k = 6 (all groups)", ratio,
+        f"{k1:.3f} / {k6:.3f} = {ratio:.2f}" if ratio is not None else "",
+        ratio is not None and ratio <= K1_RATIO,
     ))  # fmt: skip
     levels = doc["models"][OURS].get("risk_queries") or []
     if levels:
@@ -315,10 +318,10 @@ def targets_section(doc: Mapping[str, Any], holdout: Mapping[str, Any] | None) -
             won_h == cells_h,
         ))  # fmt: skip
     drive = _number(doc, OURS, ("drivability", "top6", "within_friction"))
-    rows.append((
+    rows.append(_bound_row(
         f"kept modes within friction (8.8 m/s^2) at {DRIVABLE_SHARE:.0%} of steps or more",
-        "-" if drive is None else f"{drive:.1%}",
-        None if drive is None else drive >= DRIVABLE_SHARE,
+        drive, f"{drive:.1%}" if drive is not None else "",
+        drive is not None and drive >= DRIVABLE_SHARE,
     ))  # fmt: skip
     verdict = {True: "met", False: "**missed**", None: "not measured"}
     lines = ["| target (issue 17) | figure | |", "|---|---|---|"]
